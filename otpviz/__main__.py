@@ -1,0 +1,3 @@
+from otpviz.cli import app
+
+app(prog_name="otpviz")

@@ -1,0 +1,77 @@
+"""The eval table (configurations as rows, like the paper's) and the CSV of per-motion rows."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+from otpviz.evaluation.runner import EvalResult
+
+
+def _pct(v: float | None) -> str:
+    return "  -" if v is None else f"{100 * v:3.0f}"
+
+
+def format_table(result: EvalResult) -> str:
+    """Percent of motions per figure; convergence as the median fraction of the movement."""
+    summary = result.to_json()["configs"]
+    width = max([len("config"), *(len(n) for n in summary)])
+    head1 = (
+        f"{'':{width}}  {'coarse box':^15}  {'end':^7}  {'converged 10cm':^14}  {'converged 15cm':^14}"
+        f"  {'lead 0.2s':^9}  {'lead 0.5s':^9}"
+    )
+    head2 = (
+        f"{'config':{width}}    x   y   z all   10  15     n%  median      n%  median"
+        f"    10  15    10  15"
+    )
+    lines = [head1, head2, "-" * len(head2)]
+    for name, s in summary.items():
+        cb, lead = s["coarse_box"], s["lead"]
+        lines.append(
+            f"{name:{width}}  {_pct(cb['x'])} {_pct(cb['y'])} {_pct(cb['z'])} {_pct(cb['all'])}"
+            f"  {_pct(s['end_10cm'])} {_pct(s['end_15cm'])}"
+            f"    {_pct(s['converged_10cm'])}    {_pct(s['convergence_10cm_median'])}"
+            f"     {_pct(s['converged_15cm'])}    {_pct(s['convergence_15cm_median'])}"
+            f"   {_pct(lead['0.2']['in_10cm'])} {_pct(lead['0.2']['in_15cm'])}"
+            f"   {_pct(lead['0.5']['in_10cm'])} {_pct(lead['0.5']['in_15cm'])}"
+        )
+    lines.append(
+        f"{result.n_motions} motions ({result.n_skipped} skipped as invalid). Figures: % of motions; "
+        "convergence median: % of the movement (never = 100)."
+    )
+    return "\n".join(lines)
+
+
+CSV_FIELDS = [
+    "name", "config", "t0", "end_time", "end_error_x", "end_error_y", "end_error_z",
+    "max_error_x", "max_error_y", "max_error_z", "in_coarse", "end_10cm", "end_15cm",
+    "convergence_10cm", "convergence_15cm",
+    "lead_0.2_in_10cm", "lead_0.2_in_15cm", "lead_0.5_in_10cm", "lead_0.5_in_15cm",
+]
+
+
+def format_csv(result: EvalResult) -> str:
+    """One row per motion and configuration; errors in m, empty where undefined."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS, lineterminator="\n")
+    writer.writeheader()
+
+    def num(v):
+        return "" if v is None else f"{v:.4f}"
+
+    for name in result.configs:
+        for s in result.scores[name]:
+            row = {
+                "name": s.name, "config": s.config, "t0": num(s.t0), "end_time": num(s.end_time),
+                "in_coarse": int(s.in_coarse), "end_10cm": int(s.end_inside(0.10)),
+                "end_15cm": int(s.end_inside(0.15)),
+                "convergence_10cm": num(s.convergence[0.10]), "convergence_15cm": num(s.convergence[0.15]),
+            }
+            for i, axis in enumerate("xyz"):
+                row[f"end_error_{axis}"] = "" if s.end_error is None else num(s.end_error[i])
+                row[f"max_error_{axis}"] = "" if s.max_error is None else num(s.max_error[i])
+            for L, boxes in s.lead.items():
+                for b, inside in boxes.items():
+                    row[f"lead_{L:g}_in_{round(b * 100)}cm"] = int(inside)
+            writer.writerow(row)
+    return buf.getvalue()

@@ -1,0 +1,279 @@
+"""OTP prediction of the paper (Sect. 2.2): a static OTP half-way between robot and human,
+blended with a dynamic OTP from the inverted minimum-jerk model, with the three features.
+
+All positions are in the robot frame (z up, y from the robot towards the human), meters; times
+in seconds. The predictor is strictly causal: each step uses only the observations so far.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from otpviz.prediction.minjerk import integrate, invert_minjerk, weight_linear, weight_quadratic
+from otpviz.types import Event, Phase, PredictionStep
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    """One feature combination plus every threshold the paper leaves open (METHOD.md defaults)."""
+
+    name: str = "paper"
+    description: str = ""
+    initial_fixation: bool = True  # Feature 1
+    linear_weights: bool = True  # Feature 2 (else quadratic)
+    end_time_update: bool = True  # Feature 3
+    #: expected reach duration t_f - t_0 before any update, s (Basili et al.: 1.24 +- 0.28 s)
+    default_duration_s: float = 1.24
+    #: velocity = least-squares slope over this many latest samples
+    velocity_window: int = 5
+    #: intent: speed towards the robot (-v_y) above this, m/s ...
+    intent_speed_mps: float = 0.5
+    #: ... with |v_x| and |v_z| below this share of it ...
+    intent_lateral_ratio: float = 0.5
+    #: ... for this many consecutive frames
+    intent_frames: int = 3
+    #: interaction space = box spanned by robot and human positions grown by these margins (x, y, z), m
+    interaction_margin_m: tuple[float, float, float] = (0.5, 0.15, 0.4)
+    #: peak detection: speed must have exceeded this, m/s ...
+    peak_min_speed_mps: float = 1.5
+    #: ... and then dropped below this share of its running maximum
+    peak_drop_ratio: float = 0.8
+    #: end when the hand moves away from the robot (+v_y) for this many frames ...
+    away_frames: int = 3
+    #: ... and is this much farther (y) than its closest approach, m
+    away_distance_m: float = 0.10
+
+    def __post_init__(self) -> None:
+        checks = {
+            "default_duration_s": 0.05 <= self.default_duration_s <= 10.0,
+            "velocity_window": 2 <= self.velocity_window <= 100,
+            "intent_speed_mps": 0.0 < self.intent_speed_mps <= 10.0,
+            "intent_lateral_ratio": 0.0 < self.intent_lateral_ratio <= 10.0,
+            "intent_frames": 1 <= self.intent_frames <= 100,
+            "interaction_margin_m": len(self.interaction_margin_m) == 3
+            and all(0.0 <= m <= 5.0 for m in self.interaction_margin_m),
+            "peak_min_speed_mps": 0.0 <= self.peak_min_speed_mps <= 20.0,
+            "peak_drop_ratio": 0.0 < self.peak_drop_ratio < 1.0,
+            "away_frames": 1 <= self.away_frames <= 100,
+            "away_distance_m": 0.0 <= self.away_distance_m <= 5.0,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"predictor config {self.name!r}: absurd value for {', '.join(bad)}")
+
+
+def _paper_config(fix: bool, lin: bool, tf: bool) -> PredictorConfig:
+    parts = [p for p, on in (("fix", fix), ("lin", lin), ("tf", tf)) if on]
+    name = "+".join(parts) or "base"
+    desc = ", ".join(
+        [
+            "initial fixation" if fix else "no fixation",
+            "linear weights" if lin else "quadratic weights",
+            "end-time update at speed peak" if tf else "fixed end time t_0 + 1.24 s",
+        ]
+    )
+    return PredictorConfig(name=name, description=desc, initial_fixation=fix, linear_weights=lin, end_time_update=tf)
+
+
+#: The paper's 2^3 feature combinations, all features first.
+PAPER_CONFIGS: dict[str, PredictorConfig] = {
+    c.name: c
+    for c in (
+        _paper_config(fix, lin, tf)
+        for fix, lin, tf in (
+            (True, True, True),
+            (True, True, False),
+            (True, False, True),
+            (True, False, False),
+            (False, True, True),
+            (False, True, False),
+            (False, False, True),
+            (False, False, False),
+        )
+    )
+}
+#: Another name for the full method, as the paper evaluates it.
+ALIASES = {"paper": "fix+lin+tf"}
+
+
+def least_squares_velocity(samples) -> np.ndarray:
+    """Slope (m/s) of the least-squares line through ``samples``, a sequence of
+    ``(t, x, y, z)`` tuples (s, m). Plain floats: this runs on every frame of every config."""
+    n = len(samples)
+    if n < 2:
+        return np.zeros(3)
+    t_mean = sum(s[0] for s in samples) / n
+    dts = [s[0] - t_mean for s in samples]
+    denom = sum(d * d for d in dts)
+    if denom <= 0.0:
+        return np.zeros(3)
+    # sum(dt) == 0, so the position means drop out of the slope
+    return np.array([sum(d * s[i] for d, s in zip(dts, samples)) / denom for i in (1, 2, 3)])
+
+
+def _finite_vec3(v, what: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (3,) or not np.isfinite(a).all():
+        raise ValueError(f"{what} must be a finite 3-vector (m), got {v!r}")
+    return a
+
+
+def interaction_space(
+    robot_m: np.ndarray, human_m: np.ndarray, margin_m: tuple[float, float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned box (lo, hi) spanned by robot and human positions, grown by ``margin_m``."""
+    margin = np.asarray(margin_m, dtype=float)
+    return np.minimum(robot_m, human_m) - margin, np.maximum(robot_m, human_m) + margin
+
+
+def static_otp(robot_m: np.ndarray, human_m: np.ndarray) -> np.ndarray:
+    """Half-way between robot and human (their chest positions, so z is the mid chest height)."""
+    return 0.5 * (np.asarray(robot_m, dtype=float) + np.asarray(human_m, dtype=float))
+
+
+class OTPPredictor:
+    """Feed one hand observation at a time with :meth:`update`; get a :class:`PredictionStep`.
+
+    ``robot_position`` is the robot's chest and ``human_position`` the human's chest at the
+    start of the session (robot frame, m); they span the interaction space. The static OTP is
+    half-way between the robot and the human's chest at the handover start t_0: the
+    ``body_position`` passed with the observation at t_0 when the caller tracks the body, else
+    ``human_position``. (On the dev set of real walking handovers this reproduces the figures
+    quoted for a straightforward implementation; the initial position alone scores lower.)
+    """
+
+    def __init__(self, config: PredictorConfig, robot_position, human_position) -> None:
+        self.config = config
+        self.robot = _finite_vec3(robot_position, "robot position")
+        self.human = _finite_vec3(human_position, "human position")
+        self.space_lo, self.space_hi = interaction_space(self.robot, self.human, config.interaction_margin_m)
+        self._samples: deque[tuple[float, float, float, float]] = deque(maxlen=config.velocity_window)
+        self._intent_run = 0
+        self.phase = Phase.IDLE
+        self.t0: float | None = None
+        self.x0: np.ndarray | None = None
+        self.ts: float | None = None
+        self.tf: float | None = None
+        self.static: np.ndarray | None = None
+        self._peak_done = False
+        self._max_speed = 0.0
+        self._min_y = np.inf
+        self._away_run = 0
+        self._last: PredictionStep | None = None
+
+    # -- public ------------------------------------------------------------------------------
+
+    def start(self, t0: float, x0, body_position=None) -> None:
+        """Begin a reach at ``t0`` (s) from hand position ``x0`` (m), the human's chest being at
+        ``body_position`` (m, None = ``human_position``): what intent detection does; public so
+        a caller with its own intent detector (or a test) can set it."""
+        cfg = self.config
+        human = self.human if body_position is None else _finite_vec3(body_position, "body position")
+        self.phase = Phase.FIXATION if cfg.initial_fixation else Phase.BLENDING
+        self.t0 = float(t0)
+        self.x0 = np.asarray(x0, dtype=float).copy()
+        self.tf = self.t0 + cfg.default_duration_s
+        self.ts = None if cfg.initial_fixation else self.t0
+        self.static = static_otp(self.robot, human)
+
+    def update(self, t: float, hand_position, body_position=None) -> PredictionStep:
+        """One hand observation: time ``t`` (s, strictly increasing), position (robot frame, m).
+        ``body_position``: the human's chest (m), if tracked; used once, at t_0."""
+        t = float(t)
+        x = np.asarray(hand_position, dtype=float)
+        sample = (t, *x.tolist())
+        if x.shape != (3,) or not all(map(math.isfinite, sample)):
+            raise ValueError(f"hand observation at t={t!r} is not a finite 3-vector")
+        if self._samples and t <= self._samples[-1][0]:
+            raise ValueError(f"observation times must increase: {t} after {self._samples[-1][0]}")
+        self._samples.append(sample)
+        v = least_squares_velocity(self._samples)
+        speed = math.hypot(*v.tolist())
+
+        if self.phase is Phase.ENDED:
+            step = replace(self._last, t=t, speed_mps=speed, events=())
+            self._last = step
+            return step
+
+        events: list[Event] = []
+        if self.phase is Phase.IDLE:
+            if not self._intent(v):
+                return PredictionStep(t=t, phase=Phase.IDLE, speed_mps=speed)
+            self.start(t, x, body_position)
+            events.append(Event.INTENT)
+            if self.ts is not None:
+                events.append(Event.DYNAMIC_USABLE)
+        return self._predict(t, x, v, speed, events)
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _intent(self, v: np.ndarray) -> bool:
+        cfg = self.config
+        towards = -v[1]
+        lateral_limit = cfg.intent_lateral_ratio * towards
+        ok = (
+            len(self._samples) >= cfg.velocity_window
+            and towards > cfg.intent_speed_mps
+            and abs(v[0]) < lateral_limit
+            and abs(v[2]) < lateral_limit
+        )
+        self._intent_run = self._intent_run + 1 if ok else 0
+        return self._intent_run >= cfg.intent_frames
+
+    def _predict(self, t: float, x: np.ndarray, v: np.ndarray, speed: float, events: list[Event]) -> PredictionStep:
+        cfg = self.config
+        if cfg.end_time_update and not self._peak_done:
+            self._max_speed = max(self._max_speed, speed)
+            if self._max_speed > cfg.peak_min_speed_mps and speed < cfg.peak_drop_ratio * self._max_speed:
+                self._peak_done = True
+                self.tf = t + (t - self.t0)
+                events.append(Event.PEAK)
+
+        dynamic = invert_minjerk(x, self.x0, t, self.t0, self.tf)
+        if self.ts is None and dynamic is not None and self._inside_space(dynamic):
+            self.ts = t
+            self.phase = Phase.BLENDING
+            events.append(Event.DYNAMIC_USABLE)
+
+        if self.ts is None or dynamic is None:
+            weight, integrated = 0.0, self.static
+        else:
+            wfun = weight_linear if cfg.linear_weights else weight_quadratic
+            weight = wfun(t, self.ts, self.tf)
+            integrated = integrate(weight, dynamic, self.static)
+
+        if t >= self.tf:
+            self.phase = Phase.ENDED
+            events.append(Event.END_TIME)
+        elif self._moving_away(x, v):
+            self.phase = Phase.ENDED
+            events.append(Event.END_AWAY)
+
+        step = PredictionStep(
+            t=t,
+            phase=self.phase,
+            static=self.static,
+            dynamic=dynamic,
+            integrated=integrated,
+            weight=weight,
+            t0=self.t0,
+            ts=self.ts,
+            tf=self.tf,
+            speed_mps=speed,
+            events=tuple(events),
+        )
+        self._last = step
+        return step
+
+    def _inside_space(self, p: np.ndarray) -> bool:
+        return bool(np.all(p >= self.space_lo) and np.all(p <= self.space_hi))
+
+    def _moving_away(self, x: np.ndarray, v: np.ndarray) -> bool:
+        cfg = self.config
+        self._min_y = min(self._min_y, float(x[1]))
+        self._away_run = self._away_run + 1 if v[1] > 0.0 else 0
+        return self._away_run >= cfg.away_frames and x[1] > self._min_y + cfg.away_distance_m

@@ -1,0 +1,165 @@
+"""The evaluation protocol: closed-form checks of the metrics, eval on real dev motions, round
+trips through motion files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from otpviz.evaluation.datasets import DataError, find_motion_files, load_motion, save_motion
+from otpviz.evaluation.metrics import Trace, convergence_fraction, in_force_index, score_motion, summarize
+from otpviz.evaluation.runner import evaluate
+from otpviz.evaluation.synthetic import static_handover_set
+from otpviz.prediction.configs import CONFIGS, resolve_configs
+from otpviz.types import Phase, PredictionStep
+
+
+def test_convergence_fraction_closed_form():
+    t = np.arange(11) / 10  # t0 = 0, T = 1
+    inside = np.array([0, 0, 1, 0, 1, 1, 1, 1, 1, 1, 1], bool)
+    assert convergence_fraction(t, inside, 0.0, 1.0) == pytest.approx(0.4)
+    inside[-1] = False
+    assert convergence_fraction(t, inside, 0.0, 1.0) is None  # outside at the transfer: never
+    assert convergence_fraction(t, np.ones(11, bool), 0.0, 1.0) == 0.0
+    assert convergence_fraction(t, np.ones(11, bool), 1.2, 1.0) is None  # intent after the transfer
+    # frames after T do not matter
+    inside = np.array([0, 0, 0, 0, 0, 1, 1, 1, 1, 0, 0], bool)
+    assert convergence_fraction(t, inside, 0.0, 0.8) == pytest.approx(5 / 8)
+
+
+def test_in_force_index():
+    t = np.array([0.0, 0.1, 0.2])
+    assert in_force_index(t, 0.15) == 1 and in_force_index(t, 0.2) == 2 and in_force_index(t, -0.1) is None
+
+
+def _steps(times, points, t0_index, end_index):
+    out = []
+    for k, (t, p) in enumerate(zip(times, points)):
+        if k < t0_index:
+            out.append(PredictionStep(t=t, phase=Phase.IDLE))
+        else:
+            phase = Phase.ENDED if k >= end_index else Phase.BLENDING
+            out.append(PredictionStep(t=t, phase=phase, integrated=np.asarray(p, float), t0=times[t0_index]))
+    return out
+
+
+def test_score_motion_closed_form():
+    ref = np.array([0.0, 0.5, 1.0])
+    t = np.arange(10) / 10
+    # error along y: 0.3 until t=0.5, then 0.12, then 0.05 from t=0.7; prediction ends at t=0.8
+    ey = np.array([0, 0, 0.3, 0.3, 0.3, 0.3, 0.12, 0.05, 0.05, 0.05])
+    pts = ref + np.column_stack([np.zeros(10), ey, np.zeros(10)])
+    trace = Trace.from_steps(_steps(t, pts, t0_index=2, end_index=8))
+    s = score_motion("m", "c", trace, ref, transfer_time=1.2)
+    assert s.t0 == pytest.approx(0.2) and s.end_time == pytest.approx(0.8)
+    np.testing.assert_allclose(s.end_error, [0, 0.05, 0])
+    np.testing.assert_allclose(s.max_error, [0, 0.3, 0])
+    assert s.in_coarse and s.end_inside(0.10)
+    assert s.convergence[0.10] == pytest.approx((0.7 - 0.2) / (1.2 - 0.2))
+    assert s.convergence[0.15] == pytest.approx((0.6 - 0.2) / (1.2 - 0.2))
+    # T - 0.5 = 0.7: in force is frame 7 (0.05 error); T - 0.2 = 1.0 → frame 9 (frozen 0.05)
+    assert s.lead[0.5] == {0.10: True, 0.15: True} and s.lead[0.2] == {0.10: True, 0.15: True}
+    late = score_motion("m", "c", trace, ref, transfer_time=0.9)
+    assert late.lead[0.5] == {0.10: False, 0.15: False}  # at 0.4 the error is 0.3
+
+
+def test_no_prediction_counts_as_miss_and_never_converged():
+    t = np.arange(5) / 10
+    trace = Trace.from_steps([PredictionStep(t=x, phase=Phase.IDLE) for x in t])
+    s = score_motion("m", "c", trace, np.zeros(3), 0.3)
+    summary = summarize([s])
+    assert summary["coarse_box"]["all"] == 0.0 and summary["end_10cm"] == 0.0
+    assert summary["converged_10cm"] == 0.0 and summary["convergence_10cm_median"] == 1.0
+    assert summary["end_error_median"] == {"x": None, "y": None, "z": None}
+    assert summary["lead"]["0.5"]["in_15cm"] == 0.0
+
+
+def test_motion_files_round_trip(tmp_path):
+    motions = static_handover_set(3, seed=7)
+    for m in motions:
+        save_motion(m, tmp_path)
+    back = [load_motion(f) for f in find_motion_files([tmp_path])]
+    assert [m.name for m in back] == [m.name for m in motions]
+    for a, b in zip(motions, back):
+        np.testing.assert_allclose(a.hand, b.hand, atol=6e-5)
+        np.testing.assert_allclose(a.chest, b.chest, atol=6e-5)
+        np.testing.assert_allclose(a.reference_otp, b.reference_otp, atol=6e-5)
+        assert a.transfer_time == pytest.approx(b.transfer_time, abs=1e-4)
+
+
+def test_synthetic_static_handovers_end_inside_the_fine_box_with_the_paper_method():
+    result = evaluate(static_handover_set(30, seed=2), resolve_configs(["paper"]))
+    s = summarize(result.scores["paper"])
+    assert s["end_10cm"] >= 0.8  # the paper's setting: the method reaches the OTP at the end
+    assert s["coarse_box"]["all"] >= 0.6
+
+
+def test_invalid_motions_are_skipped_and_counted(tmp_path):
+    a, b = static_handover_set(2, seed=1)
+    b.valid = False
+    for m in (a, b):
+        save_motion(m, tmp_path)
+    result = evaluate([load_motion(f) for f in find_motion_files([tmp_path])], resolve_configs(["paper"]))
+    assert result.n_motions == 1 and result.n_skipped == 1
+
+
+def test_eval_on_dev_motions_shape_range_determinism(dev_set):
+    files = [dev_set / f"motion_normal_{k}.csv" for k in range(6)]
+    motions = [load_motion(f) for f in files]
+    configs = resolve_configs(["all"])
+    j1 = evaluate(motions, configs).to_json()
+    j2 = evaluate(motions, configs).to_json()
+    assert json.dumps(j1, sort_keys=True) == json.dumps(j2, sort_keys=True)
+    assert set(j1) == {"n_motions", "n_skipped", "configs", "motions"}
+    assert j1["n_motions"] + j1["n_skipped"] == 6
+    assert list(j1["configs"]) == list(CONFIGS)
+    for summary in j1["configs"].values():
+        assert set(summary) == {
+            "coarse_box", "end_10cm", "end_15cm", "converged_10cm", "convergence_10cm_median",
+            "converged_15cm", "convergence_15cm_median", "end_error_median", "lead",
+        }
+        assert set(summary["coarse_box"]) == {"x", "y", "z", "all"}
+        assert set(summary["lead"]) == {"0.2", "0.5"}
+        fractions = [*summary["coarse_box"].values(), summary["end_10cm"], summary["end_15cm"],
+                     summary["converged_10cm"], summary["convergence_10cm_median"],
+                     *(v for L in summary["lead"].values() for v in L.values())]
+        assert all(0.0 <= f <= 1.0 for f in fractions)
+        assert summary["end_15cm"] >= summary["end_10cm"]
+        assert all(e is None or 0 <= e < 5 for e in summary["end_error_median"].values())
+    assert len(j1["motions"]) == 8 * j1["n_motions"]
+    rec = j1["motions"][0]
+    assert {"name", "config", "t0", "end_error", "in_coarse", "convergence_10cm"} <= set(rec)
+
+
+def test_dev_set_reproduces_the_published_straightforward_figures(dev_set):
+    """The dataset README quotes, for a straightforward implementation of the paper's method:
+    coarse z 81 %, end inside 10 cm 9 %, 15 cm 12 %. Within a few points."""
+    motions = [load_motion(f) for f in find_motion_files([dev_set])]
+    result = evaluate(motions, resolve_configs(["paper"]))
+    assert result.n_motions == 291 and result.n_skipped == 9
+    s = summarize(result.scores["paper"])
+    assert abs(s["coarse_box"]["z"] - 0.81) <= 0.06
+    assert abs(s["end_10cm"] - 0.09) <= 0.03
+    assert abs(s["end_15cm"] - 0.12) <= 0.03
+
+
+def test_loader_errors_name_file_and_problem(tmp_path):
+    (tmp_path / "m.csv").write_text("time,x,y,z\n0,0,0,0\n0.1,0,0,0\n")
+    (tmp_path / "m.json").write_text("{}")
+    with pytest.raises(DataError, match=r"m\.json: missing key"):
+        load_motion(tmp_path / "m.csv")
+    m = static_handover_set(1)[0]
+    save_motion(m, tmp_path)
+    csv = tmp_path / f"{m.name}.csv"
+    csv.write_text("time,x,y,z\n0,0,0,0\n")
+    with pytest.raises(DataError, match="bad header"):
+        load_motion(csv)
+    csv.write_text("t,x,y,z\n0,0,0,0\n0.1,nan,0,0\n")
+    with pytest.raises(DataError, match="row 2"):
+        load_motion(csv)
+    with pytest.raises(DataError, match="no such file"):
+        find_motion_files([tmp_path / "absent"])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(DataError, match="no motions"):
+        find_motion_files([empty])
