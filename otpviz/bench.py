@@ -47,6 +47,56 @@ def eval_throughput(motions: list[Motion]) -> dict[str, float]:
     return {"eval_motions_per_s": len(motions) / elapsed, "eval_configs": len(configs), "eval_seconds": elapsed}
 
 
+def _reach_frames(intr, n: int = 45):
+    """Pre-rendered analytic frames of a hand reaching at about 1.5 m/s (camera frame)."""
+    from otpviz.sources.analytic import depth_frame, person_scene
+
+    start, end = np.array([0.35, 0.05, 1.3]), np.array([-0.1, 0.12, 0.7])
+    frames = []
+    for k in range(n):
+        hand = start + (end - start) * min(1.0, k / (n / 2))  # reach, then hold
+        frames.append(depth_frame(person_scene(hand, hand_radius_m=0.04).render(intr), intr, k / 30, k))
+    return frames
+
+
+def tracker_figures(repeats: int = 5) -> dict[str, float]:
+    """Tracker ms/frame (fast path at 640x480 and 424x240, reference path at 640x480) and the
+    steady-state delay from frame arrival to observation."""
+    from otpviz.geometry import CameraMount, Intrinsics
+    from otpviz.tracking.hand import TrackerConfig, locate_hand_reference
+    from otpviz.tracking.tracker import HandTracker
+
+    out: dict[str, float] = {}
+    delays = []
+    for w, h in ((640, 480), (424, 240)):
+        intr = Intrinsics.d435_depth(w, h)
+        frames = _reach_frames(intr)
+        times = []
+        for _ in range(repeats):
+            tracker = HandTracker(mount=CameraMount())
+            for f in frames:
+                f.arrival_s = time.perf_counter()
+                for obs in tracker.process(f):
+                    if obs.status.value == "tracking":
+                        times.append(obs.processing_ms)
+                        delays.append(obs.delay_ms)
+        out[f"tracker_ms_{w}x{h}_median"] = float(np.median(times))
+        out[f"tracker_ms_{w}x{h}_p95"] = float(np.percentile(times, 95))
+        if w == 640:
+            ref = []
+            tracker = HandTracker(mount=CameraMount())
+            prev = None
+            for f in frames[:10]:
+                if prev is not None:
+                    t_start = time.perf_counter()
+                    locate_hand_reference(f.depth, f.depth_scale, intr, prev, TrackerConfig())
+                    ref.append((time.perf_counter() - t_start) * 1000)
+                prev = next((o.position for o in tracker.process(f) if o.position is not None), prev)
+            out["reference_ms_640x480_median"] = float(np.median(ref))
+    out["delay_ms_median"] = float(np.median(delays))
+    return out
+
+
 def run(dataset: Path | None = DEFAULT_DATASET, echo=print) -> dict[str, float]:
     motions, label = bench_motions(dataset)
     echo(f"predictor benchmarks on {label}: {len(motions)} motions, {sum(len(m.t) for m in motions)} frames")
@@ -61,6 +111,15 @@ def run(dataset: Path | None = DEFAULT_DATASET, echo=print) -> dict[str, float]:
         f"  eval, all {out['eval_configs']} configs: {out['eval_motions_per_s']:.1f} motions/s "
         f"({out['eval_seconds']:.1f} s for {len(motions)} motions)"
     )
+    out.update(tracker_figures())
+    echo("tracker benchmarks on analytic reach scenes (hand at 0.5-1.3 m):")
+    for res in ("640x480", "424x240"):
+        echo(
+            f"  tracker {res}: median {out[f'tracker_ms_{res}_median']:.2f} ms, "
+            f"p95 {out[f'tracker_ms_{res}_p95']:.2f} ms per frame" + ("   (target <= 1.0 ms)" if res == "640x480" else "")
+        )
+    echo(f"  reference path (open3d, full cloud) 640x480: median {out['reference_ms_640x480_median']:.1f} ms per frame")
+    echo(f"  steady-state delay, frame arrival to observation: median {out['delay_ms_median']:.2f} ms")
     return out
 
 

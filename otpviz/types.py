@@ -8,8 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from otpviz.geometry import Intrinsics
 
 
 class Phase(str, Enum):
@@ -50,3 +54,54 @@ class PredictionStep:
     tf: float | None = None
     speed_mps: float = 0.0
     events: tuple[Event, ...] = field(default_factory=tuple)
+
+
+@dataclass
+class Frame:
+    """One depth frame (and optional color) from a source.
+
+    ``depth`` is (H, W): uint16 in units of ``depth_scale`` meters (0 = no data), or float in
+    meters (NaN, inf or 0 = no data). ``timestamp_s`` is the device clock, ``arrival_s`` the
+    host's ``time.perf_counter()`` when the frame reached otpviz.
+    """
+
+    depth: np.ndarray
+    depth_scale: float
+    intrinsics: "Intrinsics"
+    timestamp_s: float
+    frame_number: int
+    arrival_s: float
+    color: np.ndarray | None = None  # (H, W, 3) uint8 RGB
+    color_intrinsics: "Intrinsics | None" = None
+    depth_to_color: np.ndarray | None = None  # 4x4, camera frame of depth to that of color
+
+
+class TrackStatus(str, Enum):
+    TRACKING = "tracking"
+    INITIALIZED = "initialized"  # first observation after a (re-)initialization
+    LOST = "lost"  # no plausible hand in this frame; the tracker re-initializes
+
+
+@dataclass
+class HandObservation:
+    """The tracker's result for one depth frame. Points in the **camera frame** (m) unless the
+    name says robot; ``position_robot``/``velocity_robot`` are set when a camera mount is known.
+    Every intermediate of the tracking step is kept so a viewer can show why it went wrong."""
+
+    t: float  # device timestamp, s
+    frame_number: int
+    status: TrackStatus
+    position: np.ndarray | None = None  # x_hand, camera frame
+    velocity: np.ndarray | None = None  # m/s, camera frame
+    seed: np.ndarray | None = None
+    approx: np.ndarray | None = None  # x_approx
+    region: np.ndarray | None = None  # (K, 3) hand region points
+    boundary: np.ndarray | None = None  # (M, 3) boundary points of the region
+    position_robot: np.ndarray | None = None
+    velocity_robot: np.ndarray | None = None
+    body_robot: np.ndarray | None = None  # the person's chest estimate, robot frame
+    processing_ms: float = 0.0  # tracking work on this frame
+    delay_ms: float = 0.0  # frame arrival -> observation ready (queueing included)
+    queue_ms: float = 0.0  # of which waiting in the catch-up buffer
+    events: tuple[str, ...] = ()
+    reason: str = ""  # why a frame was LOST

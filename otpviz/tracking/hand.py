@@ -1,0 +1,248 @@
+"""The paper's hand tracker (Sect. 2.1, after Chen et al.) on organized depth images.
+
+Per frame, from the previous hand position x_prev (camera frame, m):
+seed = the point closest to x_prev; hand region = points within ``region_radius_m`` of the seed;
+boundary = the region's edge; x_approx = the region point with the most boundary points within
+``d_ms_m``; x_hand = mean of the region points within ``d_ms_m`` of x_approx (Eq. 1).
+
+The fast path works in a pixel window around the projection of x_prev and never builds the
+full cloud: crop, deproject the window, sphere mask, boundary by erosion of the mask, boundary
+counts by a box filter in the image, mean shift in 3D. :func:`locate_hand_reference` does the
+same on the full cloud with open3d's boundary points: slow, for checking the fast path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from otpviz.geometry import Intrinsics, project, ray_table
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tracker parameters; lengths in meters, speeds in m/s."""
+
+    region_radius_m: float = 0.15  # hand region around the seed
+    d_ms_m: float = 0.06  # mean-shift / boundary-count radius
+    search_radius_m: float = 0.25  # the seed must lie this close to where the hand is expected
+    min_depth_m: float = 0.2
+    max_depth_m: float = 6.0
+    min_region_points: int = 20
+    #: region area over the sphere's cross-section above this: the seed sits on the torso or a
+    #: wall, not on a hand at the end of an arm
+    max_region_fill: float = 0.8
+    max_speed_mps: float = 6.0  # faster than a human hand: a jump, not a motion
+    #: region edge points this close to the region's sphere are where the sphere cuts the arm,
+    #: not the hand's contour: they are not boundary points
+    cut_margin_m: float = 0.02
+    #: x_approx is sought among region points this close to the seed: the hand is where it was
+    #: predicted to be, not wherever the region's edge is busiest (arm against torso)
+    approx_search_m: float = 0.08
+    #: the visible surface lies in front of the hand's center; move x_hand this far along the ray
+    surface_to_center_m: float = 0.025
+
+    def __post_init__(self) -> None:
+        checks = {
+            "region_radius_m": 0.02 <= self.region_radius_m <= 1.0,
+            "d_ms_m": 0.005 <= self.d_ms_m <= self.region_radius_m,
+            "search_radius_m": 0.01 <= self.search_radius_m <= 2.0,
+            "min_depth_m": 0.0 < self.min_depth_m < self.max_depth_m <= 20.0,
+            "min_region_points": 1 <= self.min_region_points <= 100000,
+            "max_region_fill": 0.0 < self.max_region_fill <= 1.0,
+            "max_speed_mps": 0.1 <= self.max_speed_mps <= 100.0,
+            "surface_to_center_m": 0.0 <= self.surface_to_center_m <= 0.2,
+            "cut_margin_m": 0.0 <= self.cut_margin_m < self.region_radius_m,
+            "approx_search_m": 0.0 < self.approx_search_m <= self.region_radius_m,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"tracker config: absurd value for {', '.join(bad)}")
+
+
+@dataclass
+class HandEstimate:
+    """One tracking step's result and intermediates, camera frame (m)."""
+
+    position: np.ndarray
+    seed: np.ndarray
+    approx: np.ndarray
+    region: np.ndarray  # (K, 3)
+    boundary: np.ndarray  # (M, 3)
+
+
+class TrackingFailure(Exception):
+    """No plausible hand in this frame; the message says why."""
+
+
+def depth_to_meters(depth: np.ndarray, depth_scale: float) -> np.ndarray:
+    """uint16 depth units or float meters to float32 meters, 0 where there is no data."""
+    if depth.dtype == np.uint16:
+        return depth.astype(np.float32) * np.float32(depth_scale)
+    z = depth.astype(np.float32, copy=True)
+    z[~np.isfinite(z)] = 0.0
+    return z
+
+
+def check_depth(depth: np.ndarray, intr: Intrinsics) -> None:
+    """Raise ValueError unless ``depth`` is an (H, W) uint16 or float image matching ``intr``."""
+    if not isinstance(depth, np.ndarray) or depth.ndim != 2:
+        raise ValueError(f"depth must be a 2-D array, got shape {getattr(depth, 'shape', None)}")
+    if depth.shape != (intr.height, intr.width):
+        raise ValueError(f"depth is {depth.shape[1]}x{depth.shape[0]}, intrinsics say {intr.width}x{intr.height}")
+    if depth.dtype != np.uint16 and depth.dtype.kind != "f":
+        raise ValueError(f"depth must be uint16 (units) or float (m), got {depth.dtype}")
+
+
+_KERNEL3 = np.ones((3, 3), np.uint8)
+
+
+def _finish(cfg: TrackerConfig, P: np.ndarray, region: np.ndarray, approx: np.ndarray) -> np.ndarray:
+    """Eq. 1 plus the surface-to-center correction along the viewing ray."""
+    near = region & (np.sum((P - approx) ** 2, axis=-1) < cfg.d_ms_m**2)
+    hand = P[near].mean(axis=0)
+    return hand + cfg.surface_to_center_m * hand / np.linalg.norm(hand)
+
+
+def _window(intr: Intrinsics, u: float, v: float, radius_m: float, z_m: float):
+    """Pixel bounds (u0, u1, v0, v1) of a sphere of ``radius_m`` at depth ``z_m`` around (u, v)."""
+    half = int(math.ceil(max(intr.fx, intr.fy) * radius_m / z_m)) + 1
+    u, v = int(round(u)), int(round(v))
+    return max(u - half, 0), min(u + half + 1, intr.width), max(v - half, 0), min(v + half + 1, intr.height)
+
+
+def _deproject_window(depth, depth_scale, rays, cfg, bounds):
+    """X, Y, Z (m) and validity of the pixels in ``bounds``; ``rays`` from :func:`ray_table`."""
+    u0, u1, v0, v1 = bounds
+    z = depth_to_meters(depth[v0:v1, u0:u1], depth_scale)
+    valid = (z > cfg.min_depth_m) & (z < cfg.max_depth_m)
+    rays = rays[v0:v1, u0:u1]
+    return rays[..., 0] * z, rays[..., 1] * z, z, valid
+
+
+def locate_hand(
+    depth: np.ndarray, depth_scale: float, intr: Intrinsics, prev_m: np.ndarray, cfg: TrackerConfig
+) -> HandEstimate:
+    """Fast path: one tracking step in a window around the projection of ``prev_m``."""
+    uv = project(intr, prev_m)
+    if uv is None:
+        raise TrackingFailure("previous hand position is behind the camera")
+    search = _window(intr, uv[0], uv[1], cfg.search_radius_m, max(float(prev_m[2]), cfg.min_depth_m))
+    if search[0] >= search[1] or search[2] >= search[3]:
+        raise TrackingFailure("previous hand position projects outside the image")
+
+    # 1. seed: the point closest to x_prev, searched on every other pixel of the search window
+    #    and refined in the region window (the closest point moves by at most a pixel or two)
+    rays = ray_table(intr)
+    coarse = _halve(search)
+    X, Y, z, valid = _deproject_window(depth[::2, ::2], depth_scale, rays[::2, ::2], cfg, coarse)
+    if not valid.any():
+        raise TrackingFailure("no depth data near the previous hand position")
+    px, py, pz = (np.float32(c) for c in prev_m)
+    d2 = (X - px) ** 2 + (Y - py) ** 2 + (z - pz) ** 2
+    d2[~valid] = np.inf
+    k = int(np.argmin(d2))
+    if d2.flat[k] > cfg.search_radius_m**2:
+        raise TrackingFailure(f"no point within {cfg.search_radius_m:.2f} m of the previous hand position")
+    ks, kt = divmod(k, X.shape[1])
+    us, vs = 2 * (coarse[0] + kt), 2 * (coarse[2] + ks)
+
+    # 2. the region window: just big enough for the region's sphere around the seed
+    bounds = _window(intr, us, vs, cfg.region_radius_m, float(z.flat[k]))
+    X, Y, z, valid = _deproject_window(depth, depth_scale, rays, cfg, bounds)
+    d2 = (X - px) ** 2 + (Y - py) ** 2 + (z - pz) ** 2
+    d2[~valid] = np.inf
+    k = int(np.argmin(d2))
+    sx, sy, sz = X.flat[k], Y.flat[k], z.flat[k]
+
+    ds2 = (X - sx) ** 2 + (Y - sy) ** 2 + (z - sz) ** 2
+    region = valid & (ds2 < cfg.region_radius_m**2)
+    zr = z[region]
+    if len(zr) < cfg.min_region_points:
+        raise TrackingFailure(f"hand region has only {len(zr)} points")
+    fill = float(zr @ zr) / (intr.fx * intr.fy) / (math.pi * cfg.region_radius_m**2)
+    if fill > cfg.max_region_fill:
+        raise TrackingFailure(f"hand region fills {fill:.0%} of its sphere: a flat surface, not a hand")
+
+    # 3. boundary: the region mask's edge, minus where the sphere cuts the arm
+    inner = (cfg.region_radius_m - cfg.cut_margin_m) ** 2
+    boundary = region & (cv2.erode(region.view(np.uint8), _KERNEL3) == 0) & (ds2 < inner)
+    # 4. x_approx: most boundary pixels within d_ms (a box of that size in the image)
+    r_px = max(1, int(round(intr.fx * cfg.d_ms_m / float(sz))))
+    counts = cv2.boxFilter(boundary.view(np.uint8), cv2.CV_16U, (2 * r_px + 1, 2 * r_px + 1), normalize=False)
+    counts[~(region & (ds2 < cfg.approx_search_m**2))] = 0
+    a = int(np.argmax(counts))
+    ax, ay, az = X.flat[a], Y.flat[a], z.flat[a]
+    # 5. mean shift (Eq. 1), in 3D
+    near = region & ((X - ax) ** 2 + (Y - ay) ** 2 + (z - az) ** 2 < cfg.d_ms_m**2)
+    hand = np.array([X[near].mean(), Y[near].mean(), z[near].mean()], dtype=np.float64)
+    hand += cfg.surface_to_center_m * hand / np.linalg.norm(hand)
+    return HandEstimate(
+        position=hand,
+        seed=np.array([sx, sy, sz], dtype=np.float64),
+        approx=np.array([ax, ay, az], dtype=np.float64),
+        region=np.column_stack([X[region], Y[region], zr]),
+        boundary=np.column_stack([X[boundary], Y[boundary], z[boundary]]),
+    )
+
+
+def _halve(bounds):
+    """Bounds in the image subsampled by 2 (pixel (u, v) there is (2u, 2v) here)."""
+    u0, u1, v0, v1 = bounds
+    return (u0 + 1) // 2, (u1 + 1) // 2, (v0 + 1) // 2, (v1 + 1) // 2
+
+
+def full_cloud(depth: np.ndarray, depth_scale: float, intr: Intrinsics, cfg: TrackerConfig) -> np.ndarray:
+    """(N, 3) camera-frame points of every valid pixel."""
+    z = depth_to_meters(depth, depth_scale)
+    valid = (z > cfg.min_depth_m) & (z < cfg.max_depth_m)
+    rays = ray_table(intr)[valid]
+    zv = z[valid]
+    return np.column_stack([rays * zv[:, None], zv])
+
+
+def locate_hand_reference(
+    depth: np.ndarray, depth_scale: float, intr: Intrinsics, prev_m: np.ndarray, cfg: TrackerConfig
+) -> HandEstimate:
+    """Reference path on the full cloud: open3d boundary points (with normals), exact 3D
+    boundary counts. Same algorithm as :func:`locate_hand`, none of its shortcuts."""
+    import open3d as o3d
+
+    cloud = full_cloud(depth, depth_scale, intr, cfg)
+    if len(cloud) == 0:
+        raise TrackingFailure("no depth data")
+    d2 = np.sum((cloud - prev_m) ** 2, axis=1)
+    k = int(np.argmin(d2))
+    if d2[k] > cfg.search_radius_m**2:
+        raise TrackingFailure(f"no point within {cfg.search_radius_m:.2f} m of the previous hand position")
+    seed = cloud[k]
+    region = cloud[np.sum((cloud - seed) ** 2, axis=1) < cfg.region_radius_m**2]
+    if len(region) < cfg.min_region_points:
+        raise TrackingFailure(f"hand region has only {len(region)} points")
+    # open3d's boundary test looks for angular gaps among neighbours; on a depth cloud the
+    # sampling is anisotropic (a forearm pointing at the camera is sampled sparsely along its
+    # length) and flags such surfaces whole, so even the density out first
+    pcd = o3d.t.geometry.PointCloud(o3d.core.Tensor(region.astype(np.float32))).voxel_down_sample(0.01)
+    pcd.estimate_normals(max_nn=30, radius=0.025)
+    _, is_boundary = pcd.compute_boundary_points(radius=0.025, max_nn=30)
+    boundary = pcd.point.positions.numpy().astype(np.float64)[is_boundary.numpy().astype(bool)]
+    boundary = boundary[np.sum((boundary - seed) ** 2, axis=1) < (cfg.region_radius_m - cfg.cut_margin_m) ** 2]
+    if len(boundary) == 0:
+        raise TrackingFailure("hand region has no boundary")
+    candidates = region[np.sum((region - seed) ** 2, axis=1) < cfg.approx_search_m**2]
+    counts = np.zeros(len(candidates), dtype=np.int64)
+    for chunk in np.array_split(np.arange(len(candidates)), max(1, len(candidates) // 2048)):
+        dd = np.sum((candidates[chunk, None, :] - boundary[None, :, :]) ** 2, axis=-1)
+        counts[chunk] = np.sum(dd < cfg.d_ms_m**2, axis=1)
+    approx = candidates[int(np.argmax(counts))]
+    all_region = np.ones(len(region), dtype=bool)
+    return HandEstimate(
+        position=_finish(cfg, region, all_region, approx),
+        seed=seed,
+        approx=approx,
+        region=region,
+        boundary=boundary,
+    )

@@ -1,0 +1,187 @@
+"""The hand tracker as a small object: feed frames, get observations.
+
+Initialization may be slow (an asynchronous initializer): frames that arrive meanwhile wait in a
+bounded buffer and are tracked in order once it is done (the paper's catch-up). Every
+observation carries its processing time and its delay from frame arrival to result.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from otpviz.geometry import CameraMount
+from otpviz.tracking.hand import TrackerConfig, TrackingFailure, check_depth, locate_hand
+from otpviz.tracking.init import DepthInitializer, InitError, Initializer, InitJob
+from otpviz.types import Frame, HandObservation, TrackStatus
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TrackerStats:
+    frames: int = 0  # frames given to process()
+    skipped: int = 0  # out of order or repeated: not tracked
+    bad: int = 0  # unusable frames (wrong shape or dtype)
+    dropped: int = 0  # pushed out of a full catch-up buffer
+    lost: int = 0  # observations marked LOST
+    initializations: int = 0
+
+
+class HandTracker:
+    """``process(frame)`` returns the observations that became ready: none while an
+    initialization runs, several when it finishes and the buffer is caught up."""
+
+    def __init__(
+        self,
+        config: TrackerConfig | None = None,
+        initializer: Initializer | None = None,
+        mount: CameraMount | None = None,
+        buffer_frames: int = 15,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        if not 1 <= buffer_frames <= 1000:
+            raise ValueError(f"buffer_frames must be in 1..1000, got {buffer_frames}")
+        self.config = config or TrackerConfig()
+        self.mount = mount
+        self.initializer = initializer or DepthInitializer(mount)
+        self.clock = clock
+        self.stats = TrackerStats()
+        self._buffer: deque[Frame] = deque()
+        self._buffer_frames = buffer_frames
+        self._job: InitJob | None = None
+        self._prev: np.ndarray | None = None  # camera frame
+        self._velocity: np.ndarray | None = None  # camera frame, m/s
+        self._prev_t = -math.inf
+        self._last_number: int | None = None
+        self._last_t = -math.inf
+        self._was_lost = False
+        self._pending_events: list[str] = []
+
+    @property
+    def initializing(self) -> bool:
+        return self._job is not None
+
+    def process(self, frame: Frame) -> list[HandObservation]:
+        self.stats.frames += 1
+        if (self._last_number is not None and frame.frame_number <= self._last_number) or frame.timestamp_s <= self._last_t:
+            self.stats.skipped += 1
+            log.debug("skipping frame %d: out of order or repeated", frame.frame_number)
+            return []
+        self._last_number, self._last_t = frame.frame_number, frame.timestamp_s
+        if len(self._buffer) >= self._buffer_frames:
+            self._buffer.popleft()
+            self.stats.dropped += 1
+            if "buffer_overflow" not in self._pending_events:
+                self._pending_events.append("buffer_overflow")
+        self._buffer.append(frame)
+        return self._pump()
+
+    def flush(self, timeout_s: float = 10.0) -> list[HandObservation]:
+        """At the end of a stream: wait for a running initialization and track what is buffered."""
+        out: list[HandObservation] = []
+        while self._job is not None or self._buffer:
+            if self._job is not None and not self._job.wait(timeout_s):
+                log.warning("initializer still running after %.1f s; %d frames dropped", timeout_s, len(self._buffer))
+                self.stats.dropped += len(self._buffer)
+                self._buffer.clear()
+                self._job = None
+                break
+            out.extend(self._pump())
+        return out
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _pump(self) -> list[HandObservation]:
+        out: list[HandObservation] = []
+        while True:
+            if self._job is not None:
+                if not self._job.done():
+                    break
+                out.append(self._finish_init(self._job))
+                self._job = None
+                continue
+            if not self._buffer:
+                break
+            frame = self._buffer.popleft()
+            bad = self._check(frame)
+            if bad is not None:
+                out.append(bad)
+            elif self._prev is None:
+                self.stats.initializations += 1
+                self._job = self.initializer.begin(frame)
+            else:
+                out.append(self._track(frame))
+        return out
+
+    def _check(self, frame: Frame) -> HandObservation | None:
+        try:
+            check_depth(frame.depth, frame.intrinsics)
+        except ValueError as exc:
+            self.stats.bad += 1
+            return self._observe(frame, TrackStatus.LOST, self.clock(), reason=f"bad frame: {exc}")
+        return None
+
+    def _finish_init(self, job: InitJob) -> HandObservation:
+        frame, started = job.frame, self.clock()
+        try:
+            start = job.result()
+            est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, start, self.config)
+        except (InitError, TrackingFailure) as exc:
+            return self._lost(frame, started, f"initialization failed: {exc}")
+        event = "reinitialized" if self._was_lost else "initialized"
+        self._was_lost = False
+        self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, None
+        return self._observe(frame, TrackStatus.INITIALIZED, started, est=est, events=(event,))
+
+    def _track(self, frame: Frame) -> HandObservation:
+        started = self.clock()
+        try:
+            dt = frame.timestamp_s - self._prev_t
+            # search where the hand should be now: at 2 m/s it moves 7 cm a frame, and the point
+            # closest to where it was is then on the wrist
+            guess = self._prev if self._velocity is None else self._prev + self._velocity * min(dt, 0.1)
+            est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, guess, self.config)
+            jump = float(np.linalg.norm(est.position - self._prev))
+            if jump > self.config.max_speed_mps * dt:
+                raise TrackingFailure(f"hand jumped {jump:.2f} m in {dt * 1000:.0f} ms ({jump / dt:.1f} m/s)")
+        except TrackingFailure as exc:
+            return self._lost(frame, started, str(exc))
+        velocity = (est.position - self._prev) / dt
+        self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, velocity
+        return self._observe(frame, TrackStatus.TRACKING, started, est=est, velocity=velocity)
+
+    def _lost(self, frame: Frame, started: float, reason: str) -> HandObservation:
+        self.stats.lost += 1
+        self._prev = None
+        self._was_lost = True
+        return self._observe(frame, TrackStatus.LOST, started, reason=reason, events=("track_lost",))
+
+    def _observe(self, frame, status, started, est=None, velocity=None, reason="", events=()) -> HandObservation:
+        ready = self.clock()
+        events = tuple(self._pending_events) + tuple(events)
+        self._pending_events.clear()
+        obs = HandObservation(
+            t=frame.timestamp_s,
+            frame_number=frame.frame_number,
+            status=status,
+            processing_ms=(ready - started) * 1000.0,
+            delay_ms=(ready - frame.arrival_s) * 1000.0,
+            queue_ms=max(0.0, (started - frame.arrival_s) * 1000.0),
+            events=events,
+            reason=reason,
+        )
+        if est is not None:
+            obs.position, obs.seed, obs.approx = est.position, est.seed, est.approx
+            obs.region, obs.boundary, obs.velocity = est.region, est.boundary, velocity
+            if self.mount is not None:
+                obs.position_robot = self.mount.to_robot(est.position)
+                if velocity is not None:
+                    obs.velocity_robot = velocity @ self.mount.rotation.T
+        return obs

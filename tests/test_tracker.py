@@ -1,0 +1,244 @@
+"""The hand tracker on analytic depth scenes (exact ray casting through a pinhole)."""
+
+import time
+
+import numpy as np
+import pytest
+
+from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, project, ray_table
+from otpviz.sources.analytic import DEPTH_SCALE, depth_frame, person_scene
+from otpviz.tracking.hand import TrackerConfig, locate_hand, locate_hand_reference
+from otpviz.tracking.init import AsyncInitializer, DepthInitializer, InitError, Initializer, PixelInitializer
+from otpviz.tracking.tracker import HandTracker
+from otpviz.types import Frame, TrackStatus
+
+VGA = Intrinsics.d435_depth(640, 480)
+SMALL = Intrinsics.d435_depth(424, 240)
+POSES = [np.array(p) for p in ([0.15, 0.05, 1.0], [0.25, 0.1, 1.2], [0.0, 0.15, 0.8], [0.3, -0.1, 1.3])]
+
+
+def units(hand, intr):
+    return np.round(person_scene(hand, hand_radius_m=0.04).render(intr) / DEPTH_SCALE).astype(np.uint16)
+
+
+def reach_frames(intr, n=15, speed_mps=2.0, fps=30.0):
+    """A hand moving at ``speed_mps`` towards the camera and across, frame by frame."""
+    direction = np.array([-0.6, 0.1, -0.8])
+    direction /= np.linalg.norm(direction)
+    start = np.array([0.35, 0.05, 1.3])
+    for k in range(n):
+        t = k / fps
+        hand = start + direction * speed_mps * t
+        yield hand, depth_frame(person_scene(hand, hand_radius_m=0.04).render(intr), intr, t, k)
+
+
+@pytest.mark.parametrize("intr", [VGA, SMALL], ids=["640x480", "424x240"])
+@pytest.mark.parametrize("k", range(len(POSES)))
+def test_fast_path_finds_hand_center(intr, k):
+    hand = POSES[k]
+    est = locate_hand(units(hand, intr), DEPTH_SCALE, intr, hand + [0.03, 0.02, -0.05], TrackerConfig())
+    assert np.linalg.norm(est.position - hand) < 0.01
+    # every intermediate is returned, and they are consistent
+    assert len(est.region) > len(est.boundary) > 0
+    assert np.linalg.norm(est.seed - hand) < 0.1 and np.linalg.norm(est.approx - hand) < 0.05
+    assert np.all(np.linalg.norm(est.region - est.seed, axis=1) < TrackerConfig().region_radius_m)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_fast_and_reference_paths_agree(k):
+    hand = POSES[k]
+    depth = units(hand, VGA)
+    fast = locate_hand(depth, DEPTH_SCALE, VGA, hand + [0.03, 0.02, -0.05], TrackerConfig())
+    ref = locate_hand_reference(depth, DEPTH_SCALE, VGA, hand + [0.03, 0.02, -0.05], TrackerConfig())
+    assert np.linalg.norm(fast.position - ref.position) < 0.01
+    assert np.linalg.norm(ref.position - hand) < 0.01
+
+
+def test_follows_hand_at_2_mps_at_30_fps():
+    tracker = HandTracker(mount=CameraMount())
+    errors = []
+    for hand, frame in reach_frames(SMALL):
+        for obs in tracker.process(frame):
+            assert obs.status is not TrackStatus.LOST, obs.reason
+            errors.append(np.linalg.norm(obs.position - hand))
+    assert len(errors) == 15 and max(errors) < 0.015 and np.median(errors) < 0.01
+    assert tracker.stats.lost == 0
+
+
+def test_velocity_and_robot_frame():
+    mount = CameraMount(position_m=(0.0, 0.05, 1.2), tilt_deg=15.0)
+    tracker = HandTracker(mount=mount)
+    obs = [o for _, f in reach_frames(SMALL, n=8) for o in tracker.process(f)]
+    v = np.array([o.velocity for o in obs[3:]])
+    assert np.all(np.abs(np.linalg.norm(v, axis=1) - 2.0) < 0.4)  # m/s, from successive positions
+    for o in obs:
+        np.testing.assert_allclose(o.position_robot, mount.to_robot(o.position))
+    np.testing.assert_allclose(obs[-1].velocity_robot, mount.rotation @ obs[-1].velocity)
+
+
+def test_camera_mount_closed_form():
+    m = CameraMount(position_m=(0.0, 0.0, 1.1), tilt_deg=30.0)
+    np.testing.assert_allclose(m.to_robot([0, 0, 1.0]), [0, np.cos(np.pi / 6), 1.1 - 0.5], atol=1e-12)
+    np.testing.assert_allclose(m.to_robot([1.0, 0, 0]), [1.0, 0, 1.1], atol=1e-12)  # camera right = robot +x
+    np.testing.assert_allclose(m.to_robot([0, 1.0, 0]), [0, -0.5, 1.1 - np.cos(np.pi / 6)], atol=1e-12)
+    p = np.array([0.3, -0.2, 1.7])
+    np.testing.assert_allclose(m.to_camera(m.to_robot(p)), p, atol=1e-12)
+    np.testing.assert_allclose(m.rotation @ m.rotation.T, np.eye(3), atol=1e-12)
+
+
+def test_distortion_is_honoured():
+    import pyrealsense2 as rs
+
+    distorted = Intrinsics(640, 480, 383.0, 383.0, 318.2, 241.7, "brown_conrady", (0.15, 0.05, 0.002, -0.001, 0.0))
+    ri = distorted.to_rs()
+    for u, v in [(0, 0), (639, 479), (100, 400), (320, 240)]:
+        np.testing.assert_allclose(deproject_pixel(distorted, u, v, 1.3), rs.rs2_deproject_pixel_to_point(ri, [u, v], 1.3), atol=1e-6)
+    hand = np.array([0.45, 0.25, 1.0])  # off-axis, where distortion is large
+    depth = units(hand, distorted)
+    est = locate_hand(depth, DEPTH_SCALE, distorted, hand + [0.03, 0.02, -0.05], TrackerConfig())
+    assert np.linalg.norm(est.position - hand) < 0.01
+    undistorted = Intrinsics(640, 480, 383.0, 383.0, 318.2, 241.7)
+    wrong = locate_hand(depth, DEPTH_SCALE, undistorted, hand + [0.03, 0.02, -0.05], TrackerConfig())
+    assert np.linalg.norm(wrong.position - hand) > 0.012  # ignoring the model would be visible
+    uv = project(distorted, hand)
+    assert abs(uv[0] - rs.rs2_project_point_to_pixel(ri, list(hand))[0]) < 1e-3
+
+
+def test_depth_initializer_finds_the_extremity_nearest_the_robot():
+    hand = np.array([0.2, 0.1, 1.05])
+    frame = depth_frame(person_scene(hand, hand_radius_m=0.04).render(VGA), VGA, 0.0, 0)
+    found = DepthInitializer(CameraMount()).detect(frame)
+    assert np.linalg.norm(found - hand) < 0.05
+    tracker = HandTracker(mount=CameraMount())
+    (obs,) = tracker.process(frame)
+    assert obs.status is TrackStatus.INITIALIZED and obs.events == ("initialized",)
+    assert np.linalg.norm(obs.position - hand) < 0.01
+
+
+def test_depth_initializer_without_a_person():
+    empty = Frame(np.zeros((240, 424), np.uint16), DEPTH_SCALE, SMALL, 0.0, 0, time.perf_counter())
+    with pytest.raises(InitError, match="no person in view"):
+        DepthInitializer().detect(empty)
+
+
+def test_pixel_initializer_and_hole():
+    hand = np.array([0.15, 0.05, 1.0])
+    frame = depth_frame(person_scene(hand, hand_radius_m=0.04).render(VGA), VGA, 0.0, 0)
+    u, v = (int(round(c)) for c in project(VGA, hand))
+    p = PixelInitializer(u, v).detect(frame)
+    assert np.linalg.norm(p - hand) < 0.05
+    frame.depth[v, u] = 0
+    with pytest.raises(InitError, match=rf"pixel \({u},{v}\) has no depth"):
+        PixelInitializer(u, v).detect(frame)
+    with pytest.raises(InitError, match="outside"):
+        PixelInitializer(5000, 1).detect(frame)
+
+
+class SlowDetector(Initializer):
+    """The paper's OpenPose step stand-in: the right answer, 0.35 s late."""
+
+    name = "slow"
+
+    def __init__(self, delay_s: float = 0.35) -> None:
+        self.delay_s = delay_s
+
+    def detect(self, frame):
+        time.sleep(self.delay_s)
+        return DepthInitializer(CameraMount()).detect(frame)
+
+
+def test_async_initializer_catches_up_without_skipping_frames():
+    frames = [f for _, f in reach_frames(SMALL, n=30, speed_mps=0.5)]
+    tracker = HandTracker(initializer=AsyncInitializer(SlowDetector(0.35)), mount=CameraMount(), buffer_frames=15)
+    out = []
+    t_start = time.perf_counter()
+    for k, frame in enumerate(frames):
+        # frames arrive in real time, 30 fps
+        time.sleep(max(0.0, t_start + k / 30 - time.perf_counter()))
+        frame.arrival_s = time.perf_counter()
+        out.extend(tracker.process(frame))
+    out.extend(tracker.flush())
+    assert [o.frame_number for o in out] == list(range(30))  # every frame once, in order
+    assert all(o.status is not TrackStatus.LOST for o in out)
+    assert tracker.stats.dropped == 0
+    assert out[0].delay_ms >= 340  # the detector's time
+    buffered = [o for o in out if o.queue_ms > 100]
+    assert 8 <= len(buffered) <= 13  # about 0.35 s of 30 fps frames waited
+    assert np.median([o.delay_ms for o in out[-10:]]) < 20  # back to steady state
+    assert out[0].events == ("initialized",)
+
+
+def test_async_buffer_overflow_drops_oldest_and_says_so():
+    frames = [f for _, f in reach_frames(SMALL, n=12, speed_mps=0.5)]
+    tracker = HandTracker(initializer=AsyncInitializer(SlowDetector(0.3)), mount=CameraMount(), buffer_frames=4)
+    out = []
+    for frame in frames:  # all at once, faster than the detector
+        out.extend(tracker.process(frame))
+    out.extend(tracker.flush())
+    assert tracker.stats.dropped == 12 - 1 - 4
+    assert [o.frame_number for o in out] == [0, 8, 9, 10, 11]
+    assert out[0].events == ("buffer_overflow", "initialized")
+
+
+def test_track_loss_and_reinitialization_events():
+    tracker = HandTracker(mount=CameraMount())
+    hand = np.array([0.15, 0.05, 1.0])
+    frames = [depth_frame(person_scene(hand, hand_radius_m=0.04).render(SMALL), SMALL, k / 30, k) for k in range(3)]
+    blank = Frame(np.zeros((240, 424), np.uint16), DEPTH_SCALE, SMALL, 3 / 30, 3, time.perf_counter())
+    after = depth_frame(person_scene(hand, hand_radius_m=0.04).render(SMALL), SMALL, 4 / 30, 4)
+    out = [o for f in [*frames, blank, after] for o in tracker.process(f)]
+    assert [o.status for o in out] == [TrackStatus.INITIALIZED, TrackStatus.TRACKING, TrackStatus.TRACKING,
+                                       TrackStatus.LOST, TrackStatus.INITIALIZED]
+    assert out[3].events == ("track_lost",) and "no depth" in out[3].reason
+    assert out[4].events == ("reinitialized",)
+
+
+def test_hand_jump_faster_than_a_human_is_a_loss():
+    tracker = HandTracker(config=TrackerConfig(max_speed_mps=6.0), initializer=PixelInitializer(0, 0), mount=CameraMount())
+    hand = np.array([0.15, 0.05, 1.0])
+    f0 = depth_frame(person_scene(hand, hand_radius_m=0.04).render(SMALL), SMALL, 0.0, 0)
+    u, v = (int(round(c)) for c in project(SMALL, hand))
+    tracker.initializer = PixelInitializer(u, v)
+    assert tracker.process(f0)[0].status is TrackStatus.INITIALIZED
+    moved = hand + [0.0, 0.0, -0.25]  # 25 cm in one frame: 7.5 m/s
+    f1 = depth_frame(person_scene(moved, hand_radius_m=0.04).render(SMALL), SMALL, 1 / 30, 1)
+    (obs,) = tracker.process(f1)
+    assert obs.status is TrackStatus.LOST and ("jumped" in obs.reason or "point within" in obs.reason)
+
+
+def test_bad_frames_never_crash():
+    tracker = HandTracker(mount=CameraMount())
+    hand = np.array([0.15, 0.05, 1.0])
+    depth_m = person_scene(hand, hand_radius_m=0.04).render(SMALL)
+    good = depth_frame(depth_m, SMALL, 0.0, 0)
+    assert tracker.process(good)[0].status is TrackStatus.INITIALIZED
+    # repeated and out-of-order frames: skipped and counted
+    assert tracker.process(good) == []
+    assert tracker.process(depth_frame(depth_m, SMALL, -1.0, 0)) == []
+    assert tracker.stats.skipped == 2
+    # float depth in meters with NaN and inf holes is tracked
+    noisy = depth_m.astype(np.float32)
+    rng = np.random.default_rng(0)
+    noisy[rng.random(noisy.shape) < 0.05] = np.nan
+    noisy[rng.random(noisy.shape) < 0.02] = np.inf
+    (obs,) = tracker.process(Frame(noisy, 1.0, SMALL, 1 / 30, 1, time.perf_counter()))
+    assert obs.status is TrackStatus.TRACKING and np.linalg.norm(obs.position - hand) < 0.015
+    # wrong dtype and wrong shape: a LOST observation saying why
+    (obs,) = tracker.process(Frame(depth_m.astype(np.int32), 1.0, SMALL, 2 / 30, 2, time.perf_counter()))
+    assert obs.status is TrackStatus.LOST and "bad frame" in obs.reason and "int32" in obs.reason
+    (obs,) = tracker.process(Frame(np.zeros((10, 10), np.uint16), 1.0, SMALL, 3 / 30, 3, time.perf_counter()))
+    assert obs.status is TrackStatus.LOST and "bad frame" in obs.reason
+    assert tracker.stats.bad == 2
+
+
+def test_ray_table_matches_pinhole():
+    rays = ray_table(SMALL)
+    assert rays.shape == (240, 424, 2)
+    np.testing.assert_allclose(rays[0, 0], [(0 - SMALL.ppx) / SMALL.fx, (0 - SMALL.ppy) / SMALL.fy], rtol=1e-6)
+
+
+def test_absurd_tracker_parameters():
+    with pytest.raises(ValueError, match="region_radius_m"):
+        TrackerConfig(region_radius_m=5.0)
+    with pytest.raises(ValueError, match="buffer_frames"):
+        HandTracker(buffer_frames=0)
