@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -52,10 +54,11 @@ def write_text_atomic(path: Path, text: str) -> None:
 def _run(fn):
     """Turn the errors users cause into one line and exit 2 (Ctrl-C: exit 130)."""
     from otpviz.evaluation.datasets import DataError
+    from otpviz.sources.realsense import SourceError
 
     try:
         return fn()
-    except (UserError, DataError) as exc:
+    except (UserError, DataError, SourceError) as exc:
         fail(str(exc))
     except KeyError as exc:  # unknown config names
         fail(str(exc.args[0]) if exc.args else str(exc))
@@ -164,6 +167,177 @@ def bench_cmd(
         if json_out is not None:
             write_text_atomic(json_out, json.dumps(figures, indent=1) + "\n")
             typer.echo(f"wrote {json_out}", err=True)
+
+    _run(body)
+
+
+RESOLUTIONS = {"424x240": (424, 240), "480x270": (480, 270), "640x360": (640, 360), "640x480": (640, 480), "848x480": (848, 480)}
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    if text not in RESOLUTIONS:
+        raise UserError(f"--resolution {text!r} is not a D435 depth mode ({', '.join(RESOLUTIONS)})")
+    return RESOLUTIONS[text]
+
+
+def parse_vec3(text: str, option: str) -> list[float]:
+    try:
+        v = [float(c) for c in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(map(math.isfinite, v)):
+        raise UserError(f"{option} must be three numbers x,y,z in meters, got {text!r}")
+    return v
+
+
+@app.command("synth")
+def synth_cmd(
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output .db3 (or folder, with --suite).")] = None,
+    motion: Annotated[Optional[Path], typer.Option(help="A dataset skeleton <name>_skeleton.npz (its .json beside it).")] = None,
+    scenario: Annotated[Optional[str], typer.Option(help="A parametric static handover (see --list-scenarios).")] = None,
+    suite: Annotated[Optional[str], typer.Option(help="'paper': the paper's 19 recordings, into the folder --out.")] = None,
+    resolution: Annotated[str, typer.Option(help="Depth resolution: 424x240 or 640x480 (and other D435 modes).")] = "424x240",
+    fps: Annotated[int, typer.Option(help="Frames per second (6..90).")] = 30,
+    seed: Annotated[int, typer.Option(help="Random seed: same seed, same recording.")] = 0,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite existing recordings.")] = False,
+    list_scenarios: Annotated[bool, typer.Option("--list-scenarios", help="List the scenarios and exit.")] = False,
+) -> None:
+    """Render synthetic D435 recordings (.db3 + .json sidecar with ground truth)."""
+
+    def body():
+        from otpviz.geometry import Intrinsics
+        from otpviz.sources import body as bodies
+        from otpviz.sources.synthetic import dataset_motion, scenario_motion, write_recording
+
+        if list_scenarios:
+            for name, sc in bodies.SCENARIOS.items():
+                typer.echo(f"{name:18s} {describe_scenario(sc)}")
+            return
+        if sum(x is not None for x in (motion, scenario, suite)) != 1:
+            raise UserError("give exactly one of --motion, --scenario or --suite")
+        if out is None:
+            raise UserError("give the output with --out/-o")
+        if not 6 <= fps <= 90:
+            raise UserError(f"--fps must be in 6..90, got {fps}")
+        intr = Intrinsics.d435_depth(*parse_resolution(resolution))
+        jobs = []
+        if suite is not None:
+            if suite != "paper":
+                raise UserError(f"unknown suite {suite!r} (known: paper)")
+            if out.exists() and not out.is_dir():
+                raise UserError(f"{out}: is a file; --suite writes a folder")
+            out.mkdir(parents=True, exist_ok=True)
+            for k, (name, _height) in enumerate(bodies.PAPER_SUITE):
+                jobs.append((out / f"paper_{k + 1:02d}_{name}.db3", lambda n=name, k=k: scenario_motion(n, fps, seed * 1000 + k)))
+        elif motion is not None:
+            jobs.append((out, lambda: dataset_motion(motion, fps)))
+        else:
+            jobs.append((out, lambda: scenario_motion(scenario, fps, seed)))
+        for path, _ in jobs:
+            if path.suffix != ".db3":
+                raise UserError(f"{path}: recordings are written as .db3")
+            for existing in (path, path.with_suffix(".json")):
+                if existing.exists() and not force:
+                    raise UserError(f"{existing}: exists; pass --force to overwrite it")
+            check_output(path, force=True)
+        for path, make in jobs:
+            m = make()
+            tmp = path.with_name(f".{path.stem}.partial.db3")
+            tmp.unlink(missing_ok=True)
+            try:
+                with typer.progressbar(length=len(m.t), label=f"{path.name}", file=sys.stderr) as bar:
+                    write_recording(m, tmp, intr, fps, seed=seed, on_frame=lambda k, n: bar.update(1))
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                tmp.with_suffix(".json").unlink(missing_ok=True)
+                raise
+            tmp.replace(path)
+            tmp.with_suffix(".json").replace(path.with_suffix(".json"))
+            size = path.stat().st_size / 1e6
+            typer.echo(f"wrote {path} ({len(m.t)} frames, {len(m.t) / fps:.1f} s, {size:.1f} MB) and {path.with_suffix('.json').name}")
+
+    _run(body)
+
+
+def describe_scenario(sc) -> str:
+    parts = [f"{sc.role}", f"{sc.height_m:.2f} m person", f"starts at x={sc.start_m[0]:+.1f} m, y={sc.start_m[1]:.1f} m"]
+    if sc.obj:
+        parts.append(f"holding a {sc.obj}")
+    if sc.pregrasp:
+        parts.append({"table": "takes the object from a table", "hand_change": "passes it left to right",
+                      "two_hands": "holds it with both hands"}[sc.pregrasp])
+    if not sc.approach:
+        parts[2] = f"stands at x={sc.start_m[0]:+.1f} m, y={sc.stop_y_m:.1f} m"
+    if sc.posture != "normal":
+        parts.append("hands close to the body" if sc.posture == "close" else "hands far from the body")
+    if sc.wave_s:
+        parts.append(f"waves {sc.wave_s:.0f} s first")
+    return ", ".join(parts)
+
+
+@app.command("record")
+def record_cmd(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output .db3 (the SDK's own recorder).")],
+    seconds: Annotated[float, typer.Option(help="Stop after this long (Ctrl-C stops earlier).")] = 10.0,
+    resolution: Annotated[str, typer.Option(help="Depth (and color) resolution.")] = "640x480",
+    fps: Annotated[int, typer.Option(help="Frames per second: 6, 15, 30, 60 or 90.")] = 30,
+    color: Annotated[bool, typer.Option(help="Record the color stream too.")] = True,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
+) -> None:
+    """Record a live D435 session to a .db3."""
+
+    def body():
+        from otpviz.sources.realsense import LiveConfig, LiveSource
+
+        if out.suffix != ".db3":
+            raise UserError(f"{out}: librealsense 2.59 records .db3 files")
+        if not 0 < seconds <= 3600:
+            raise UserError(f"--seconds must be in (0, 3600], got {seconds}")
+        check_output(out, force)
+        w, h = parse_resolution(resolution)
+        n = 0
+        with LiveSource(LiveConfig(width=w, height=h, fps=fps, color=color, align_color=False, record_to=out)) as cam:
+            t_end = time.monotonic() + seconds
+            try:
+                for _ in cam:
+                    n += 1
+                    if time.monotonic() >= t_end:
+                        break
+            except KeyboardInterrupt:
+                pass
+        typer.echo(f"wrote {out} ({n} frames)")
+
+    _run(body)
+
+
+@app.command("annotate")
+def annotate_cmd(
+    recording: Annotated[Path, typer.Argument(help="The recording (.db3 or .bag) to annotate.")],
+    otp: Annotated[str, typer.Option(help="Reference OTP x,y,z in the robot frame (m).")],
+    transfer_time: Annotated[float, typer.Option(help="Transfer time on the recording's clock (s).")],
+    human: Annotated[str, typer.Option(help="The human's chest at the start, x,y,z robot frame (m).")],
+    camera: Annotated[str, typer.Option(help="Camera position x,y,z in the robot frame (m).")] = "0,0,1.1",
+    tilt: Annotated[float, typer.Option(help="Camera tilt down (degrees).")] = 10.0,
+    scenario: Annotated[str, typer.Option(help="Free text: what happens in the recording.")] = "",
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing sidecar.")] = False,
+) -> None:
+    """Write the JSON sidecar (reference OTP, camera pose, human position) for a recording."""
+
+    def body():
+        from otpviz.geometry import CameraMount
+        from otpviz.sources.annotations import write_annotation
+
+        if not recording.exists():
+            raise UserError(f"{recording}: no such file")
+        if not math.isfinite(transfer_time) or transfer_time < 0:
+            raise UserError(f"--transfer-time must be a time >= 0 s, got {transfer_time}")
+        try:
+            mount = CameraMount(position_m=tuple(parse_vec3(camera, "--camera")), tilt_deg=tilt)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
+        path = write_annotation(recording, parse_vec3(otp, "--otp"), transfer_time, parse_vec3(human, "--human"),
+                                mount, scenario=scenario, force=force)
+        typer.echo(f"wrote {path}")
 
     _run(body)
 

@@ -105,3 +105,4 @@ class HandObservation:
     queue_ms: float = 0.0  # of which waiting in the catch-up buffer
     events: tuple[str, ...] = ()
     reason: str = ""  # why a frame was LOST
+    frame: Frame | None = field(default=None, repr=False)  # the frame this observation is of

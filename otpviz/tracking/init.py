@@ -74,15 +74,19 @@ class InteractionVolume:
 
     x_m: tuple[float, float] = (-1.5, 1.5)
     y_m: tuple[float, float] = (0.25, 3.5)
-    z_m: tuple[float, float] = (0.3, 2.2)
+    z_m: tuple[float, float] = (0.6, 2.2)  # above the knees
 
 
 class DepthInitializer(Initializer):
     """The person is the largest connected foreground blob inside the interaction volume
     (depth discontinuities above ``edge_m`` separate blobs: furniture well behind the person does
-    not join, while a hand reaching towards the camera, 0.3 m in front of its own forearm, does);
-    the hand is the blob's extremity nearest the robot: the mean of the blob points within
-    ``tip_radius_m`` of its point with the smallest robot-frame y."""
+    not join, while a hand reaching towards the camera, 0.3 m in front of its own forearm, does).
+
+    The hand is an end of an arm: a blob point that sticks out of the torso, sideways by more
+    than ``lateral_m`` from the torso's vertical axis (below the chest) or forwards by more than ``forward_m``
+    from the torso's front; of those, on the ``hand`` side ("right", "left" or "any"), the one
+    nearest the robot (smallest robot-frame y). The result is the mean of the blob points within
+    ``tip_radius_m`` of it. With no torso in view it falls back to the point nearest the robot."""
 
     name = "depth"
 
@@ -93,17 +97,27 @@ class DepthInitializer(Initializer):
         edge_m: float = 0.5,
         min_blob_px: int = 300,
         tip_radius_m: float = 0.06,
+        lateral_m: float = 0.2,
+        forward_m: float = 0.2,
+        chest_band_m: tuple[float, float] = (1.1, 1.45),
+        hand: str = "right",
+        stride: int = 2,
     ) -> None:
+        if hand not in ("right", "left", "any"):
+            raise ValueError(f"hand must be right, left or any, got {hand!r}")
         self.mount = mount or CameraMount()
         self.volume = volume
         self.edge_m = edge_m
         self.min_blob_px = min_blob_px
         self.tip_radius_m = tip_radius_m
+        self.lateral_m, self.forward_m, self.chest_band_m, self.hand = lateral_m, forward_m, chest_band_m, hand
+        self.stride = stride  # work on every stride-th pixel: a person is big, 4x less work
 
     def person_mask(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-        """(mask (H, W) of the person blob, robot-frame points (H, W, 3))."""
-        z = depth_to_meters(frame.depth, frame.depth_scale)
-        rays = ray_table(frame.intrinsics)
+        """(mask of the person blob, robot-frame points (..., 3)), on every stride-th pixel."""
+        k = self.stride
+        z = depth_to_meters(frame.depth[::k, ::k], frame.depth_scale)
+        rays = ray_table(frame.intrinsics)[::k, ::k]
         cam = np.concatenate([rays * z[..., None], z[..., None]], axis=-1)
         robot = self.mount.to_robot(cam)
         vol = self.volume
@@ -118,15 +132,41 @@ class DepthInitializer(Initializer):
         if n <= 1:
             raise InitError("no person in view: nothing inside the interaction volume")
         best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        if stats[best, cv2.CC_STAT_AREA] < self.min_blob_px:
+        if stats[best, cv2.CC_STAT_AREA] * k * k < self.min_blob_px:
             raise InitError(f"no person in view: largest blob has {stats[best, cv2.CC_STAT_AREA]} px")
         return labels == best, robot
+
+    def body_position(self, frame: Frame) -> np.ndarray | None:
+        """The person's chest (robot frame, m): blob points in the chest band, median x and z,
+        front y + 0.1 m; None when the chest is out of view."""
+        mask, robot = self.person_mask(frame)
+        pts = robot[mask]
+        return self._chest(pts)
+
+    def _chest(self, pts: np.ndarray) -> np.ndarray | None:
+        band = pts[_within(pts[:, 2], self.chest_band_m)]
+        if len(band) < 50:
+            return None
+        return np.array([np.median(band[:, 0]), np.percentile(band[:, 1], 10) + 0.1, np.median(band[:, 2])])
 
     def detect(self, frame: Frame) -> np.ndarray:
         mask, robot = self.person_mask(frame)
         pts = robot[mask]
-        tip = pts[int(np.argmin(pts[:, 1]))]
-        near = pts[np.sum((pts - tip) ** 2, axis=1) < self.tip_radius_m**2]
+        chest = self._chest(pts)
+        candidates = pts
+        if chest is not None:
+            front = chest[1] - 0.1
+            side = pts[:, 0] - chest[0]  # the human faces the robot: their right is robot -x
+            # beside the body only below the chest (shoulders stick out sideways too)
+            below = pts[:, 2] < self.chest_band_m[0]
+            sticks_out = ((np.abs(side) > self.lateral_m) & below) | (pts[:, 1] < front - self.forward_m)
+            preferred = {"right": side < 0, "left": side > 0, "any": np.ones(len(pts), bool)}[self.hand]
+            for pick in (sticks_out & preferred, sticks_out):
+                if pick.sum() * self.stride**2 >= 20:
+                    candidates = pts[pick]
+                    break
+        tip = candidates[int(np.argmin(candidates[:, 1]))]
+        near = candidates[np.sum((candidates - tip) ** 2, axis=1) < self.tip_radius_m**2]
         return self.mount.to_camera(near.mean(axis=0))
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from otpviz.geometry import CameraMount
 from otpviz.tracking.hand import TrackerConfig, TrackingFailure, check_depth, locate_hand
-from otpviz.tracking.init import DepthInitializer, InitError, Initializer, InitJob
+from otpviz.tracking.init import AsyncInitializer, DepthInitializer, InitError, Initializer, InitJob
 from otpviz.types import Frame, HandObservation, TrackStatus
 
 log = logging.getLogger(__name__)
@@ -45,9 +45,18 @@ class HandTracker:
         mount: CameraMount | None = None,
         buffer_frames: int = 15,
         clock: Callable[[], float] = time.perf_counter,
+        reanchor_frames: int = 5,
+        reanchor_m: float = 0.1,
     ) -> None:
         if not 1 <= buffer_frames <= 1000:
             raise ValueError(f"buffer_frames must be in 1..1000, got {buffer_frames}")
+        if reanchor_frames < 0 or reanchor_m <= 0:
+            raise ValueError("reanchor_frames must be >= 0 and reanchor_m > 0")
+        #: every this many frames an instant initializer looks for the hand again; if it is
+        #: farther than reanchor_m from the tracked one, tracking restarts there (0 = never).
+        #: A hand hanging beside the hip touches the thigh, and mean shift walks up the arm.
+        self.reanchor_frames, self.reanchor_m = reanchor_frames, reanchor_m
+        self._since_anchor = 0
         self.config = config or TrackerConfig()
         self.mount = mount
         self.initializer = initializer or DepthInitializer(mount)
@@ -120,6 +129,20 @@ class HandTracker:
                 out.append(self._track(frame))
         return out
 
+    def _reanchor(self, frame: Frame) -> np.ndarray | None:
+        """A fresh hand position from an instant initializer when tracking has drifted away."""
+        self._since_anchor += 1
+        if self.reanchor_frames == 0 or self._since_anchor < self.reanchor_frames:
+            return None
+        if isinstance(self.initializer, AsyncInitializer):
+            return None
+        self._since_anchor = 0
+        try:
+            found = self.initializer.detect(frame)
+        except InitError:
+            return None
+        return found if np.linalg.norm(found - self._prev) > self.reanchor_m else None
+
     def _check(self, frame: Frame) -> HandObservation | None:
         try:
             check_depth(frame.depth, frame.intrinsics)
@@ -142,6 +165,14 @@ class HandTracker:
 
     def _track(self, frame: Frame) -> HandObservation:
         started = self.clock()
+        anchor = self._reanchor(frame)
+        if anchor is not None:
+            try:
+                est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, anchor, self.config)
+            except TrackingFailure as exc:
+                return self._lost(frame, started, f"re-anchoring failed: {exc}")
+            self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, None
+            return self._observe(frame, TrackStatus.INITIALIZED, started, est=est, events=("reanchored",))
         try:
             dt = frame.timestamp_s - self._prev_t
             # search where the hand should be now: at 2 m/s it moves 7 cm a frame, and the point
@@ -176,6 +207,7 @@ class HandTracker:
             queue_ms=max(0.0, (started - frame.arrival_s) * 1000.0),
             events=events,
             reason=reason,
+            frame=frame,
         )
         if est is not None:
             obs.position, obs.seed, obs.approx = est.position, est.seed, est.approx

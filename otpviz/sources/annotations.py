@@ -1,0 +1,109 @@
+"""The JSON sidecar beside a recording (``<recording>.json``): what the depth cannot say.
+
+Keys shared with the dataset's sidecars: ``robot_position``, ``human_initial_position``,
+``reference_otp``, ``transfer_time`` (robot frame, m, s; the recording's device clock). Own keys:
+``camera`` (``position_m``, ``tilt_deg``, ``yaw_deg``: the depth camera's pose in the robot frame),
+``scenario`` (free text or an object) and, for synthetic recordings, ``hand_truth``
+(``[t, x, y, z]`` per frame, robot frame).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from otpviz.evaluation.datasets import DataError, read_sidecar
+from otpviz.geometry import CameraMount
+
+CAMERA_KEYS = ("position_m", "tilt_deg")
+
+
+@dataclass
+class Annotation:
+    path: Path
+    mount: CameraMount
+    robot_position: np.ndarray
+    human_position: np.ndarray
+    reference_otp: np.ndarray
+    transfer_time: float
+    scenario: object = None
+    hand_truth: np.ndarray | None = None  # (N, 4): t, x, y, z
+    raw: dict = field(default_factory=dict)
+
+    def truth_at(self, t: float, tol_s: float = 1e-3) -> np.ndarray | None:
+        """Ground-truth hand position (robot frame) at device time ``t``, if there is one."""
+        if self.hand_truth is None or len(self.hand_truth) == 0:
+            return None
+        k = int(np.argmin(np.abs(self.hand_truth[:, 0] - t)))
+        return self.hand_truth[k, 1:] if abs(self.hand_truth[k, 0] - t) <= tol_s else None
+
+
+def sidecar_path(recording: Path) -> Path:
+    return Path(recording).with_suffix(".json")
+
+
+def read_annotation(recording: Path) -> Annotation:
+    """The sidecar of ``recording``; DataError (one line) if it is missing or incomplete."""
+    path = sidecar_path(recording)
+    if not path.exists():
+        raise DataError(f"{path}: no annotation beside {Path(recording).name} (create one with otpviz annotate)")
+    meta = read_sidecar(path)
+    cam = meta.get("camera")
+    if not isinstance(cam, dict) or any(k not in cam for k in CAMERA_KEYS):
+        raise DataError(f"{path}: missing key camera.position_m / camera.tilt_deg (the camera pose in the robot frame)")
+    try:
+        mount = CameraMount(
+            position_m=tuple(float(c) for c in cam["position_m"]),
+            tilt_deg=float(cam["tilt_deg"]),
+            yaw_deg=float(cam.get("yaw_deg", 0.0)),
+        )
+    except (TypeError, ValueError) as exc:
+        raise DataError(f"{path}: bad camera pose ({exc})") from None
+    truth = None
+    if "hand_truth" in meta:
+        truth = np.asarray(meta["hand_truth"], dtype=float)
+        if truth.ndim != 2 or truth.shape[1] != 4 or not np.isfinite(truth).all():
+            raise DataError(f"{path}: hand_truth must be rows of [t, x, y, z]")
+    return Annotation(
+        path=path,
+        mount=mount,
+        robot_position=np.asarray(meta["robot_position"], float),
+        human_position=np.asarray(meta["human_initial_position"], float),
+        reference_otp=np.asarray(meta["reference_otp"], float),
+        transfer_time=float(meta["transfer_time"]),
+        scenario=meta.get("scenario"),
+        hand_truth=truth,
+        raw=meta,
+    )
+
+
+def write_annotation(
+    recording: Path,
+    reference_otp,
+    transfer_time: float,
+    human_position,
+    mount: CameraMount,
+    robot_position=None,
+    scenario: str = "",
+    force: bool = False,
+) -> Path:
+    """Write a sidecar for a user's own recording; refuses to overwrite without ``force``."""
+    path = sidecar_path(recording)
+    if path.exists() and not force:
+        raise DataError(f"{path}: exists; pass --force to overwrite it")
+    robot = list(mount.position_m) if robot_position is None else [float(c) for c in robot_position]
+    meta = {
+        "robot_position": robot,
+        "human_initial_position": [float(c) for c in human_position],
+        "reference_otp": [float(c) for c in reference_otp],
+        "transfer_time": float(transfer_time),
+        "valid": True,
+        "camera": {"position_m": list(mount.position_m), "tilt_deg": mount.tilt_deg, "yaw_deg": mount.yaw_deg},
+        "scenario": scenario,
+        "frame": {"name": "robot", "description": "z up, y from the robot towards the human, x = y cross z; m, s"},
+    }
+    path.write_text(json.dumps(meta, indent=1) + "\n")
+    return path

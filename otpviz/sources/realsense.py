@@ -1,0 +1,403 @@
+"""RealSense sources: a live D435 and recorded sessions (.db3 written by librealsense 2.59, legacy
+ROS1 .bag), plus a writer of genuine .db3 recordings through ``rs.software_device``.
+
+Every source is a context manager that always releases the device or file, and an iterator of
+:class:`otpviz.types.Frame`. Playback is deterministic: every depth frame exactly once, in order,
+as fast as the consumer reads (``realtime=True`` paces it to the recorded timestamps). It drives
+the played-back sensors directly into a bounded blocking queue, since ``rs.pipeline`` playback
+drops or repeats the first frames.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from otpviz.geometry import Intrinsics
+from otpviz.types import Frame
+
+log = logging.getLogger(__name__)
+
+RECORDING_SUFFIXES = (".db3", ".bag")
+
+
+class SourceError(Exception):
+    """A source cannot deliver frames; the message is one line naming the file or device."""
+
+
+def _rs():
+    try:
+        import pyrealsense2 as rs
+    except ImportError as exc:  # libusb missing on a fresh machine, typically
+        raise SourceError(f"pyrealsense2 cannot be imported ({exc}); install libusb-1.0-0") from None
+    return rs
+
+
+def _extrinsics_matrix(ext) -> np.ndarray:
+    """4x4 from an rs.extrinsics (rotation stored column-major)."""
+    m = np.eye(4)
+    m[:3, :3] = np.asarray(ext.rotation, dtype=float).reshape(3, 3).T
+    m[:3, 3] = ext.translation
+    return m
+
+
+class _FramePairer:
+    """Pairs each depth frame with the color frame nearest in time, at most one frame late."""
+
+    def __init__(self) -> None:
+        self._held: dict | None = None
+        self._colors: deque[dict] = deque(maxlen=4)
+
+    def push(self, item: dict) -> list[dict]:
+        if item["stream"] == "color":
+            self._colors.append(item)
+            return []
+        out = [] if self._held is None else [self._pair(self._held)]
+        self._held = item
+        return out
+
+    def finish(self) -> list[dict]:
+        out = [] if self._held is None else [self._pair(self._held)]
+        self._held = None
+        return out
+
+    def _pair(self, depth: dict) -> dict:
+        if self._colors:
+            best = min(self._colors, key=lambda c: abs(c["timestamp_ms"] - depth["timestamp_ms"]))
+            if abs(best["timestamp_ms"] - depth["timestamp_ms"]) <= 0.75 * depth.get("period_ms", 33.4):
+                depth = dict(depth, color=best["data"], color_intrinsics=best["intrinsics"])
+        return depth
+
+
+class RecordingSource:
+    """Play a ``.db3`` or ``.bag`` recording deterministically."""
+
+    def __init__(self, path: Path, realtime: bool = False, queue_frames: int = 8) -> None:
+        self.path = Path(path)
+        self.realtime = realtime
+        self.queue_frames = queue_frames
+        self._sensors: list = []
+        self._playback = None
+        self.intrinsics: Intrinsics | None = None
+        self.depth_scale: float | None = None
+        self.color_intrinsics: Intrinsics | None = None
+        self.depth_to_color: np.ndarray | None = None
+        self.fps: float | None = None
+        self.device_name = ""
+
+    def __enter__(self) -> RecordingSource:
+        rs = _rs()
+        if self.path.suffix not in RECORDING_SUFFIXES:
+            raise SourceError(f"{self.path}: not a RealSense recording (expected .db3 or .bag)")
+        if not self.path.is_file():
+            raise SourceError(f"{self.path}: no such file")
+        if self.path.stat().st_size == 0:
+            raise SourceError(f"{self.path}: empty file")
+        try:
+            device = rs.context().load_device(str(self.path))
+        except RuntimeError as exc:
+            raise SourceError(f"{self.path}: cannot be read as a RealSense recording ({_first_line(exc)})") from None
+        self._playback = device.as_playback()
+        self._playback.set_real_time(False)
+        self._queue: queue.Queue = queue.Queue(maxsize=self.queue_frames)
+        self._stopped = threading.Event()
+        self._abort = threading.Event()
+        depth_profile = color_profile = None
+        for sensor in device.query_sensors():
+            profiles = sensor.get_stream_profiles()
+            for p in profiles:
+                if p.stream_type() == rs.stream.depth and depth_profile is None:
+                    if p.format() != rs.format.z16:
+                        raise SourceError(f"{self.path}: depth stream is {p.format()}, expected z16")
+                    depth_profile = p.as_video_stream_profile()
+                    self.depth_scale = float(sensor.get_option(rs.option.depth_units)) if sensor.supports(
+                        rs.option.depth_units) else 0.001
+                elif p.stream_type() == rs.stream.color and color_profile is None:
+                    color_profile = p.as_video_stream_profile()
+            self._sensors.append((sensor, profiles))
+        if depth_profile is None:
+            self._playback = None
+            self._sensors = []
+            raise SourceError(f"{self.path}: recording has no depth stream")
+        self.intrinsics = Intrinsics.from_rs(depth_profile.get_intrinsics())
+        self.fps = float(depth_profile.fps())
+        if color_profile is not None:
+            self.color_intrinsics = Intrinsics.from_rs(color_profile.get_intrinsics())
+            try:
+                self.depth_to_color = _extrinsics_matrix(depth_profile.get_extrinsics_to(color_profile))
+            except RuntimeError:
+                self.depth_to_color = None
+        self.device_name = _device_name(device)
+        self._playback.set_status_changed_callback(self._on_status)
+        self._playback.pause()
+        for sensor, profiles in self._sensors:
+            sensor.open(profiles)
+            sensor.start(self._on_frame)
+        self._playback.resume()
+        return self
+
+    def _on_status(self, status) -> None:
+        if status == _rs().playback_status.stopped:
+            self._stopped.set()
+
+    def _on_frame(self, frame) -> None:
+        rs = _rs()
+        vf = frame.as_video_frame()
+        kind = "depth" if frame.profile.stream_type() == rs.stream.depth else "color"
+        if kind == "color" and frame.profile.format() not in (rs.format.rgb8, rs.format.bgr8):
+            return
+        data = np.asanyarray(vf.get_data()).copy()
+        if kind == "color" and frame.profile.format() == rs.format.bgr8:
+            data = data[..., ::-1].copy()
+        item = {
+            "stream": kind,
+            "data": data,
+            "timestamp_ms": frame.get_timestamp(),
+            "frame_number": frame.get_frame_number(),
+            "intrinsics": vf.profile.as_video_stream_profile().get_intrinsics(),
+            "period_ms": 1000.0 / max(frame.profile.fps(), 1),
+        }
+        # blocking put: playback waits for the consumer, so no frame is dropped
+        while not self._abort.is_set():
+            try:
+                self._queue.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    def __iter__(self) -> Iterator[Frame]:
+        if self._playback is None:
+            raise SourceError(f"{self.path}: use the source in a with-block")
+        pairer = _FramePairer()
+        start_wall = first_ts = None
+        for item in self._items():
+            for d in pairer.push(item):
+                start_wall, first_ts = self._pace(d, start_wall, first_ts)
+                yield self._frame(d)
+        for d in pairer.finish():
+            yield self._frame(d)
+
+    def _items(self):
+        while True:
+            try:
+                yield self._queue.get(timeout=0.05)
+            except queue.Empty:
+                if self._stopped.is_set() and self._queue.empty():
+                    return
+
+    def _pace(self, d, start_wall, first_ts):
+        if not self.realtime:
+            return start_wall, first_ts
+        now = time.perf_counter()
+        if start_wall is None:
+            return now, d["timestamp_ms"]
+        wait = (d["timestamp_ms"] - first_ts) / 1000.0 - (now - start_wall)
+        if wait > 0:
+            time.sleep(wait)
+        return start_wall, first_ts
+
+    def _frame(self, d: dict) -> Frame:
+        depth = d["data"]
+        if depth.dtype != np.uint16 or depth.ndim != 2:
+            raise SourceError(f"{self.path}: depth frame {d['frame_number']} is not 16-bit single-channel")
+        return Frame(
+            depth=depth,
+            depth_scale=self.depth_scale,
+            intrinsics=self.intrinsics,
+            timestamp_s=d["timestamp_ms"] / 1000.0,
+            frame_number=int(d["frame_number"]),
+            arrival_s=time.perf_counter(),
+            color=d.get("color"),
+            color_intrinsics=self.color_intrinsics if d.get("color") is not None else None,
+            depth_to_color=self.depth_to_color if d.get("color") is not None else None,
+        )
+
+    def __exit__(self, *exc) -> None:
+        self._abort.set()
+        for sensor, _ in self._sensors:
+            for call in (sensor.stop, sensor.close):
+                try:
+                    call()
+                except RuntimeError:
+                    pass
+        self._sensors = []
+        self._playback = None
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    width: int = 640
+    height: int = 480
+    fps: int = 30
+    color: bool = True
+    align_color: bool = True  # color resampled onto the depth image (one pixel grid)
+    record_to: Path | None = None  # also write a .db3 with the SDK's recorder
+
+
+class LiveSource:
+    """A connected D435 through ``rs.pipeline``."""
+
+    def __init__(self, config: LiveConfig = LiveConfig()) -> None:
+        self.config = config
+        self._pipeline = None
+        self.intrinsics: Intrinsics | None = None
+        self.depth_scale: float | None = None
+        self.device_name = ""
+
+    def __enter__(self) -> LiveSource:
+        rs = _rs()
+        ctx = rs.context()
+        devices = ctx.query_devices()
+        if len(devices) == 0:
+            raise SourceError("no RealSense camera connected (is it plugged into a USB 3 port?)")
+        cfg = self.config
+        rc = rs.config()
+        rc.enable_stream(rs.stream.depth, cfg.width, cfg.height, rs.format.z16, cfg.fps)
+        if cfg.color:
+            rc.enable_stream(rs.stream.color, cfg.width, cfg.height, rs.format.rgb8, cfg.fps)
+        if cfg.record_to is not None:
+            rc.enable_record_to_file(str(cfg.record_to))
+        pipeline = rs.pipeline(ctx)
+        if not rc.can_resolve(rs.pipeline_wrapper(pipeline)):
+            raise SourceError(
+                f"{_device_name(devices[0])}: mode depth {cfg.width}x{cfg.height}@{cfg.fps}"
+                f"{' + color' if cfg.color else ''} is not supported"
+            )
+        try:
+            profile = pipeline.start(rc)
+        except RuntimeError as exc:
+            raise SourceError(f"{_device_name(devices[0])}: cannot start streaming ({_first_line(exc)})") from None
+        self._pipeline = pipeline
+        self._align = rs.align(rs.stream.depth) if cfg.color and cfg.align_color else None
+        depth_profile = profile.get_stream(rs.stream.depth).as_video_stream_profile()
+        self.intrinsics = Intrinsics.from_rs(depth_profile.get_intrinsics())
+        self.depth_scale = float(profile.get_device().first_depth_sensor().get_depth_scale())
+        self.device_name = _device_name(profile.get_device())
+        return self
+
+    def __iter__(self) -> Iterator[Frame]:
+        while self._pipeline is not None:
+            frames = self._pipeline.wait_for_frames(5000)
+            arrival = time.perf_counter()
+            if self._align is not None:
+                frames = self._align.process(frames)
+            depth = frames.get_depth_frame()
+            if not depth:
+                continue
+            color = frames.get_color_frame() if self.config.color else None
+            color_img = np.asanyarray(color.get_data()).copy() if color else None
+            yield Frame(
+                depth=np.asanyarray(depth.get_data()).copy(),
+                depth_scale=self.depth_scale,
+                intrinsics=self.intrinsics,
+                timestamp_s=depth.get_timestamp() / 1000.0,
+                frame_number=depth.get_frame_number(),
+                arrival_s=arrival,
+                color=color_img,
+                color_intrinsics=self.intrinsics if (color_img is not None and self._align is not None) else None,
+                depth_to_color=np.eye(4) if (color_img is not None and self._align is not None) else None,
+            )
+
+    def __exit__(self, *exc) -> None:
+        if self._pipeline is not None:
+            try:
+                self._pipeline.stop()
+            except RuntimeError:
+                pass
+            self._pipeline = None
+
+
+class RecordingWriter:
+    """Write frames into a genuine .db3 through ``rs.software_device`` and ``rs.recorder``
+    (lossless; the file is complete when the writer is closed)."""
+
+    def __init__(self, path: Path, intrinsics: Intrinsics, fps: int, depth_scale: float = 0.001, color: bool = True):
+        self.path = Path(path)
+        self.intrinsics, self.fps, self.depth_scale, self.with_color = intrinsics, fps, depth_scale, color
+
+    def __enter__(self) -> RecordingWriter:
+        rs = _rs()
+        if self.path.suffix != ".db3":
+            raise SourceError(f"{self.path}: librealsense 2.59 writes .db3 recordings only")
+        intr = self.intrinsics
+        ri = intr.to_rs()
+        self._device = rs.software_device()
+        self._device.register_info(rs.camera_info.name, "otpviz synthetic D435")
+        self._streams = []
+
+        def add(name, stream, fmt, bpp, uid):
+            sensor = self._device.add_sensor(name)
+            vs = rs.video_stream()
+            vs.type, vs.index, vs.uid = stream, 0, uid
+            vs.width, vs.height, vs.fps, vs.bpp, vs.fmt, vs.intrinsics = intr.width, intr.height, self.fps, bpp, fmt, ri
+            profile = sensor.add_video_stream(vs)
+            return sensor, profile
+
+        self._depth = add("Stereo Module", rs.stream.depth, rs.format.z16, 2, 0)
+        self._depth[0].add_read_only_option(rs.option.depth_units, self.depth_scale)
+        if self.with_color:
+            self._color = add("RGB Camera", rs.stream.color, rs.format.rgb8, 3, 1)
+            ext = rs.extrinsics()
+            ext.rotation, ext.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
+            self._depth[1].register_extrinsics_to(self._color[1], ext)
+        self._recorder = rs.recorder(str(self.path), self._device)
+        self._queue = rs.frame_queue(4)
+        for sensor, profile in [self._depth] + ([self._color] if self.with_color else []):
+            sensor.open(profile)
+            sensor.start(self._queue)
+        return self
+
+    def write(self, depth: np.ndarray, timestamp_s: float, frame_number: int, color: np.ndarray | None = None) -> None:
+        rs = _rs()
+        w = self.intrinsics.width
+        items = [(self._depth, np.ascontiguousarray(depth, dtype=np.uint16), 2)]
+        if self.with_color:
+            if color is None:
+                raise ValueError("this recording has a color stream: pass color")
+            items.append((self._color, np.ascontiguousarray(color, dtype=np.uint8), 3))
+        for (sensor, profile), pixels, bpp in items:
+            f = rs.software_video_frame()
+            f.pixels, f.stride, f.bpp = pixels, w * bpp, bpp
+            f.timestamp = timestamp_s * 1000.0
+            f.domain = rs.timestamp_domain.hardware_clock
+            f.frame_number = int(frame_number)
+            f.profile = profile.as_video_stream_profile()
+            if bpp == 2:
+                f.depth_units = self.depth_scale
+            sensor.on_video_frame(f)
+        while self._queue.poll_for_frame():
+            pass
+
+    def __exit__(self, *exc) -> None:
+        for sensor, _ in [self._depth] + ([self._color] if self.with_color else []):
+            for call in (sensor.stop, sensor.close):
+                try:
+                    call()
+                except RuntimeError:
+                    pass
+        del self._recorder  # finalizes the file
+
+
+def open_source(path: Path | None = None, realtime: bool = False, live: LiveConfig | None = None):
+    """A recording source for ``path``, or the live camera when ``path`` is None."""
+    return LiveSource(live or LiveConfig()) if path is None else RecordingSource(path, realtime=realtime)
+
+
+def _device_name(device) -> str:
+    rs = _rs()
+    try:
+        return device.get_info(rs.camera_info.name)
+    except RuntimeError:
+        return "RealSense device"
+
+
+def _first_line(exc: Exception) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
