@@ -97,6 +97,40 @@ def tracker_figures(repeats: int = 5) -> dict[str, float]:
     return out
 
 
+def source_figures(workdir: Path) -> dict[str, float]:
+    """Synth speed at 424x240, playback frames/s at both resolutions, MB per second recorded."""
+    from otpviz.geometry import Intrinsics
+    from otpviz.sources.realsense import RecordingSource
+    from otpviz.sources.synthetic import scenario_motion, synth_speed, write_recording
+
+    out: dict[str, float] = {"synth_render_fps_424x240": synth_speed(Intrinsics.d435_depth(424, 240))}
+    for w, h in ((424, 240), (640, 480)):
+        path = workdir / f"bench_{w}x{h}.db3"
+        m = scenario_motion("standing", 30.0, 0)
+        t0 = time.perf_counter()
+        write_recording(m, path, Intrinsics.d435_depth(w, h), 30, seed=0)
+        if w == 424:
+            out["synth_write_fps_424x240"] = len(m.t) / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        with RecordingSource(path) as src:
+            n = sum(1 for _ in src)
+        out[f"playback_fps_{w}x{h}"] = n / (time.perf_counter() - t0)
+        out[f"recording_mb_per_s_{w}x{h}"] = path.stat().st_size / 1e6 / (n / 30.0)
+    return out
+
+
+def export_figures(recording: Path, workdir: Path) -> dict[str, float]:
+    """Export of a recording with the paper's configuration: speed as a multiple of real time."""
+    from otpviz.prediction.configs import resolve_configs
+    from otpviz.viz.app import export
+
+    out_path = workdir / "bench_export.rrd"
+    t0 = time.perf_counter()
+    frames, _ = export(recording, out_path, resolve_configs(["paper"]))
+    elapsed = time.perf_counter() - t0
+    return {"export_x_realtime": frames / 30.0 / elapsed, "export_rrd_mb": out_path.stat().st_size / 1e6}
+
+
 def run(dataset: Path | None = DEFAULT_DATASET, echo=print) -> dict[str, float]:
     motions, label = bench_motions(dataset)
     echo(f"predictor benchmarks on {label}: {len(motions)} motions, {sum(len(m.t) for m in motions)} frames")
@@ -120,6 +154,20 @@ def run(dataset: Path | None = DEFAULT_DATASET, echo=print) -> dict[str, float]:
         )
     echo(f"  reference path (open3d, full cloud) 640x480: median {out['reference_ms_640x480_median']:.1f} ms per frame")
     echo(f"  steady-state delay, frame arrival to observation: median {out['delay_ms_median']:.2f} ms")
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out.update(source_figures(Path(tmp)))
+        echo("source benchmarks (synthetic standing handover, 3 s):")
+        echo(f"  synth 424x240: render {out['synth_render_fps_424x240']:.0f} fps, with .db3 writing "
+             f"{out['synth_write_fps_424x240']:.0f} fps   (target > 30 fps)")
+        for res in ("424x240", "640x480"):
+            echo(f"  playback {res}: {out[f'playback_fps_{res}']:.0f} frames/s, {out[f'recording_mb_per_s_{res}']:.1f} MB per second recorded")
+        bundled = Path(__file__).resolve().parent.parent / "recordings" / "standing_handover.db3"
+        if bundled.exists():
+            out.update(export_figures(bundled, Path(tmp)))
+            echo(f"  export of the bundled recording (paper config): {out['export_x_realtime']:.1f}x real time, "
+                 f"{out['export_rrd_mb']:.1f} MB .rrd   (target >= 4x, <= 30 MB)")
     return out
 
 

@@ -103,10 +103,20 @@ def eval_cmd(
         for out in (json_out, csv_out):
             if out is not None:
                 check_output(out, force)
-        files = find_motion_files(paths)
-        motions = [load_motion(f) for f in files]
-        with typer.progressbar(motions, label=f"{len(motions)} motions x {len(configs)} configs", file=sys.stderr) as bar:
-            result = evaluate(bar, configs)
+        from otpviz.evaluation.recordings import evaluate_recordings, find_recordings, is_recording_path
+
+        if any(is_recording_path(p) for p in paths):
+            if not all(is_recording_path(p) for p in paths):
+                raise UserError("give either depth recordings (.db3/.bag) or motion CSVs, not both")
+            recordings = find_recordings(paths)
+            with typer.progressbar(length=len(recordings), label=f"{len(recordings)} recordings x {len(configs)} configs",
+                                   file=sys.stderr) as bar:
+                result = evaluate_recordings(recordings, configs, on_recording=lambda _: bar.update(1))
+        else:
+            files = find_motion_files(paths)
+            motions = [load_motion(f) for f in files]
+            with typer.progressbar(motions, label=f"{len(motions)} motions x {len(configs)} configs", file=sys.stderr) as bar:
+                result = evaluate(bar, configs)
         if result.n_motions == 0:
             raise UserError(f"all {result.n_skipped} motions are marked invalid: nothing to score")
         typer.echo(format_table(result))
@@ -338,6 +348,173 @@ def annotate_cmd(
         path = write_annotation(recording, parse_vec3(otp, "--otp"), transfer_time, parse_vec3(human, "--human"),
                                 mount, scenario=scenario, force=force)
         typer.echo(f"wrote {path}")
+
+    _run(body)
+
+
+BUNDLED = Path(__file__).resolve().parent.parent / "recordings" / "standing_handover.db3"
+
+
+def _recording_arg(recording: Optional[Path]) -> Path:
+    path = recording or BUNDLED
+    if not path.exists():
+        raise UserError(f"{path}: no such recording")
+    return path
+
+
+@app.command("export")
+def export_cmd(
+    recording: Annotated[Path, typer.Argument(help="A .db3 or .bag recording (its .json sidecar beside it, if any).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="The .rrd file to write.")],
+    config: ConfigOpt = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing .rrd.")] = False,
+) -> None:
+    """Track, predict and write everything to an .rrd (blueprint, versions and configs inside).
+    Ctrl-C keeps a valid .rrd of the frames done."""
+
+    def body():
+        from otpviz.prediction.configs import resolve_configs
+        from otpviz.viz.app import export
+
+        configs = resolve_configs(config)
+        if out.suffix != ".rrd":
+            raise UserError(f"{out}: the output must be an .rrd file")
+        check_output(out, force)
+        src = _recording_arg(recording)
+        t_start = time.perf_counter()
+        with typer.progressbar(length=_frame_estimate(src), label=f"exporting {src.name}", file=sys.stderr) as bar:
+            frames, interrupted = export(src, out, configs, on_progress=lambda n: bar.update(1))
+        elapsed = time.perf_counter() - t_start
+        size = out.stat().st_size / 1e6
+        if interrupted:
+            typer.echo(f"otpviz: interrupted: {out} holds the first {frames} frames ({size:.1f} MB), valid and readable", err=True)
+            raise typer.Exit(130)
+        typer.echo(f"wrote {out}: {frames} frames in {elapsed:.1f} s, {size:.1f} MB. View it with: rerun {out}")
+
+    _run(body)
+
+
+def _frame_estimate(recording: Path) -> int:
+    from otpviz.sources.annotations import sidecar_path
+
+    try:
+        return int(json.loads(sidecar_path(recording).read_text())["n_frames"])
+    except (OSError, KeyError, ValueError, TypeError):
+        return 0
+
+
+def _view(make_source_run, configs, web: bool, save: Optional[Path], force: bool, what: str):
+    """Shared by replay and live: into a viewer (native or web on 127.0.0.1) or an .rrd."""
+    import rerun as rr
+
+    from otpviz.viz.app import has_display, new_recording, start_viewer, stream_to_viewer
+    from otpviz.viz.blueprint import default_blueprint
+
+    if save is not None:
+        if save.suffix != ".rrd":
+            raise UserError(f"{save}: --save writes an .rrd file")
+        check_output(save, force)
+    elif not web and not has_display():
+        raise UserError("no display for the native viewer: pass --web (viewer in a browser) or --save FILE.rrd")
+    rec = new_recording(what)
+    proc = None
+    if save is not None:
+        rec.save(str(save), default_blueprint=default_blueprint([c.name for c in configs]))
+    else:
+        proc, url, web_url = start_viewer(web)
+        stream_to_viewer(rec, url, configs)
+        if web_url:
+            typer.echo(f"web viewer: {web_url}  (Ctrl-C to stop)")
+    try:
+        n = make_source_run(rec)
+    except KeyboardInterrupt:
+        n = None
+    rec.flush()
+    rec.disconnect()
+    if save is not None:
+        typer.echo(f"wrote {save}" + ("" if n is None else f" ({n} frames)"))
+    elif proc is not None and web:
+        typer.echo("done; the web viewer keeps serving until Ctrl-C")
+        try:
+            proc.wait()
+        except KeyboardInterrupt:
+            proc.terminate()
+
+
+@app.command("replay")
+def replay_cmd(
+    recording: Annotated[Optional[Path], typer.Argument(help="A .db3 or .bag recording. Default: the bundled one.")] = None,
+    config: ConfigOpt = None,
+    web: Annotated[bool, typer.Option("--web", help="Serve the web viewer on 127.0.0.1 and print its URL.")] = False,
+    save: Annotated[Optional[Path], typer.Option("--save", help="Write an .rrd instead of opening a viewer.")] = None,
+    realtime: Annotated[bool, typer.Option("--realtime", help="Pace the replay to the recorded timestamps.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite the --save file.")] = False,
+) -> None:
+    """Replay a recording through tracker and predictors into the Rerun viewer."""
+
+    def body():
+        from otpviz.prediction.configs import resolve_configs
+        from otpviz.viz.app import process_recording
+
+        configs = resolve_configs(config)
+        src = _recording_arg(recording)
+        _view(lambda rec: process_recording(src, rec, configs, realtime=realtime), configs, web, save, force, src.stem)
+
+    _run(body)
+
+
+@app.command("live")
+def live_cmd(
+    config: ConfigOpt = None,
+    web: Annotated[bool, typer.Option("--web", help="Serve the web viewer on 127.0.0.1 and print its URL.")] = False,
+    save: Annotated[Optional[Path], typer.Option("--save", help="Write an .rrd instead of opening a viewer.")] = None,
+    record: Annotated[Optional[Path], typer.Option("--record", help="Also record the camera to this .db3.")] = None,
+    resolution: Annotated[str, typer.Option(help="Depth resolution.")] = "640x480",
+    fps: Annotated[int, typer.Option(help="Frames per second.")] = 30,
+    camera: Annotated[str, typer.Option(help="Camera position x,y,z in the robot frame (m).")] = "0,0,1.1",
+    tilt: Annotated[float, typer.Option(help="Camera tilt down (degrees).")] = 10.0,
+    init_pixel: Annotated[Optional[str], typer.Option("--init-pixel", help="Start tracking at depth pixel U,V.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite --save / --record files.")] = False,
+) -> None:
+    """View a live D435: tracker and predictors, in the Rerun viewer."""
+
+    def body():
+        from otpviz.geometry import CameraMount
+        from otpviz.prediction.configs import resolve_configs
+        from otpviz.session import Session, run
+        from otpviz.sources.realsense import LiveConfig, LiveSource
+        from otpviz.tracking.init import PixelInitializer
+        from otpviz.tracking.tracker import HandTracker
+        from otpviz.viz.app import session_info
+        from otpviz.viz.rerun_sink import RerunSink
+
+        configs = resolve_configs(config)
+        if record is not None:
+            if record.suffix != ".db3":
+                raise UserError(f"{record}: --record writes a .db3 file")
+            check_output(record, force)
+        w, h = parse_resolution(resolution)
+        mount = CameraMount(position_m=tuple(parse_vec3(camera, "--camera")), tilt_deg=tilt)
+        initializer = None
+        if init_pixel is not None:
+            try:
+                u, v = (int(c) for c in init_pixel.split(","))
+            except ValueError:
+                raise UserError(f"--init-pixel must be U,V (two integers), got {init_pixel!r}") from None
+            initializer = PixelInitializer(u, v)
+        live = LiveConfig(width=w, height=h, fps=fps, record_to=record)
+        cam = LiveSource(live)
+        cam.__enter__()  # fail with "no camera" before any viewer starts
+
+        def go(rec):
+            try:
+                session = Session(HandTracker(initializer=initializer, mount=mount), configs, None)
+                sink = RerunSink(rec, [c.name for c in configs], mount, session_info(cam.device_name, configs, None))
+                return run(cam, session, [sink])
+            finally:
+                cam.__exit__(None, None, None)
+
+        _view(go, configs, web, save, force, "live")
 
     _run(body)
 

@@ -39,6 +39,13 @@ def format_table(result: EvalResult) -> str:
         f"{result.n_motions} motions ({result.n_skipped} skipped as invalid). Figures: % of motions; "
         "convergence median: % of the movement (never = 100)."
     )
+    tr = result.tracking
+    if tr is not None:
+        lines.append(
+            f"tracking: {tr['frames']} frames, {tr['lost_frames']} lost, error median "
+            f"{100 * tr['error_median_m']:.1f} cm, p95 {100 * tr['error_p95_m']:.1f} cm, "
+            f"delay median {tr['delay_ms_median']:.2f} ms"
+        )
     return "\n".join(lines)
 
 

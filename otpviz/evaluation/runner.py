@@ -29,18 +29,22 @@ class EvalResult:
     configs: list[str]
     scores: dict[str, list[MotionScore]]
     n_skipped: int
+    tracking: dict | None = None  # end-to-end runs with ground truth: the tracker's figures
 
     @property
     def n_motions(self) -> int:
         return len(next(iter(self.scores.values()))) if self.scores else 0
 
     def to_json(self) -> dict:
-        return {
+        out = {
             "n_motions": self.n_motions,
             "n_skipped": self.n_skipped,
             "configs": {name: summarize(self.scores[name]) for name in self.configs},
             "motions": [motion_record(s) for name in self.configs for s in self.scores[name]],
         }
+        if self.tracking is not None:
+            out["tracking"] = self.tracking
+        return out
 
 
 def evaluate(

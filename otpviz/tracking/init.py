@@ -111,7 +111,8 @@ class DepthInitializer(Initializer):
         self.min_blob_px = min_blob_px
         self.tip_radius_m = tip_radius_m
         self.lateral_m, self.forward_m, self.chest_band_m, self.hand = lateral_m, forward_m, chest_band_m, hand
-        self.stride = stride  # work on every stride-th pixel: a person is big, 4x less work
+        #: work on every stride-th pixel: a person is big (coarser strides pick worse tips)
+        self.stride = stride
 
     def person_mask(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         """(mask of the person blob, robot-frame points (..., 3)), on every stride-th pixel."""
@@ -145,7 +146,7 @@ class DepthInitializer(Initializer):
 
     def _chest(self, pts: np.ndarray) -> np.ndarray | None:
         band = pts[_within(pts[:, 2], self.chest_band_m)]
-        if len(band) < 50:
+        if len(band) < 10:
             return None
         return np.array([np.median(band[:, 0]), np.percentile(band[:, 1], 10) + 0.1, np.median(band[:, 2])])
 
@@ -154,6 +155,7 @@ class DepthInitializer(Initializer):
         pts = robot[mask]
         chest = self._chest(pts)
         candidates = pts
+        k = self.stride
         if chest is not None:
             front = chest[1] - 0.1
             side = pts[:, 0] - chest[0]  # the human faces the robot: their right is robot -x
@@ -162,7 +164,7 @@ class DepthInitializer(Initializer):
             sticks_out = ((np.abs(side) > self.lateral_m) & below) | (pts[:, 1] < front - self.forward_m)
             preferred = {"right": side < 0, "left": side > 0, "any": np.ones(len(pts), bool)}[self.hand]
             for pick in (sticks_out & preferred, sticks_out):
-                if pick.sum() * self.stride**2 >= 20:
+                if pick.sum() * k * k >= 20:
                     candidates = pts[pick]
                     break
         tip = candidates[int(np.argmin(candidates[:, 1]))]

@@ -1,0 +1,163 @@
+"""Wire a session to Rerun for the three ways a user looks at it: export to an .rrd, replay a
+recording into a viewer, view a live camera. Everything here is at the edge: processes,
+ports, files."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import rerun as rr
+
+from otpviz import __version__
+from otpviz.prediction.otp import PredictorConfig
+from otpviz.session import Session, run
+from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
+from otpviz.tracking.tracker import HandTracker
+from otpviz.viz.blueprint import default_blueprint
+from otpviz.viz.rerun_sink import RerunSink
+
+log = logging.getLogger(__name__)
+
+
+def session_info(source_name: str, configs: list[PredictorConfig], annotation: Annotation | None) -> dict[str, str]:
+    """What a bug report needs to explain itself: versions, source, configurations."""
+    import importlib.metadata as md
+
+    def version(pkg: str) -> str:
+        try:
+            return md.version(pkg)
+        except md.PackageNotFoundError:
+            return "not installed"
+
+    return {
+        "source": source_name,
+        "annotation": str(annotation.path) if annotation else "none (no reference OTP, default camera mount)",
+        "otpviz": __version__,
+        "librealsense (pyrealsense2)": version("pyrealsense2"),
+        "rerun-sdk": version("rerun-sdk"),
+        "configurations": json.dumps([dataclasses.asdict(c) for c in configs]),
+    }
+
+
+def optional_annotation(recording: Path) -> Annotation | None:
+    return read_annotation(recording) if sidecar_path(recording).exists() else None
+
+
+def new_recording(name: str) -> rr.RecordingStream:
+    return rr.RecordingStream("otpviz", recording_id=f"otpviz-{name}-{int(time.time())}")
+
+
+def process_recording(
+    recording: Path,
+    rec: rr.RecordingStream,
+    configs: list[PredictorConfig],
+    realtime: bool = False,
+    on_progress: Callable[[int], None] | None = None,
+) -> int:
+    """Track, predict and log every frame of ``recording`` into ``rec``; returns frames read."""
+    from otpviz.sources.realsense import RecordingSource
+
+    ann = optional_annotation(recording)
+    names = [c.name for c in configs]
+    mount = ann.mount if ann else None
+    tracker = HandTracker(mount=mount) if mount else HandTracker(mount=_default_mount())
+    session = Session(tracker, configs, ann)
+    sink = RerunSink(rec, names, tracker.mount, session_info(recording.name, configs, ann))
+    with RecordingSource(recording, realtime=realtime) as source:
+        return run(source, session, [sink], on_progress=on_progress)
+
+
+def _default_mount():
+    from otpviz.geometry import CameraMount
+
+    return CameraMount()
+
+
+def export(
+    recording: Path,
+    out: Path,
+    configs: list[PredictorConfig],
+    on_progress: Callable[[int], None] | None = None,
+) -> tuple[int, bool]:
+    """Write ``out`` (.rrd with the default blueprint). Returns (frames, interrupted): on Ctrl-C
+    the frames done so far are kept in a valid file. Writes to a temporary name first, so an
+    existing ``out`` is only replaced by a complete (or cleanly interrupted) export."""
+    tmp = out.with_name(f".{out.name}.partial")
+    rec = new_recording(recording.stem)
+    rec.save(str(tmp), default_blueprint=default_blueprint([c.name for c in configs]))
+    frames, interrupted = 0, False
+
+    def progress(n: int) -> None:
+        nonlocal frames
+        frames = n
+        if on_progress is not None:
+            on_progress(n)
+
+    try:
+        process_recording(recording, rec, configs, on_progress=progress)
+    except KeyboardInterrupt:
+        interrupted = True
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    rec.flush()
+    rec.disconnect()  # writes the footer: the file is complete
+    tmp.replace(out)
+    return frames, interrupted
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def rerun_executable() -> str:
+    """The ``rerun`` CLI of this environment (next to the interpreter when no venv is active)."""
+    beside = Path(sys.executable).parent / "rerun"
+    exe = str(beside) if beside.exists() else shutil.which("rerun")
+    if exe is None:
+        raise FileNotFoundError("the rerun viewer executable is not found (pip install rerun-sdk)")
+    return exe
+
+
+def start_viewer(web: bool) -> tuple[subprocess.Popen, str, str | None]:
+    """Start a viewer bound to 127.0.0.1. Returns (process, gRPC url to log to, web url or None)."""
+    grpc_port = free_port()
+    args = [rerun_executable(), "--bind", "127.0.0.1", "--port", str(grpc_port)]
+    web_url = None
+    if web:
+        web_port = free_port()
+        args += ["--serve-web", "--web-viewer-port", str(web_port)]
+        web_url = f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp://127.0.0.1:{grpc_port}/proxy"
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"the rerun viewer exited at start (code {proc.returncode})")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", grpc_port)) == 0:
+                return proc, url, web_url
+        time.sleep(0.1)
+    proc.terminate()
+    raise RuntimeError("the rerun viewer did not start within 20 s")
+
+
+def stream_to_viewer(rec: rr.RecordingStream, url: str, configs: list[PredictorConfig]) -> None:
+    rec.connect_grpc(url, default_blueprint=default_blueprint([c.name for c in configs]))

@@ -1,0 +1,46 @@
+"""The default Rerun layout, declared in one place and saved into every recording."""
+
+from __future__ import annotations
+
+import rerun.blueprint as rrb
+
+
+def default_blueprint(configs: list[str]) -> rrb.Blueprint:
+    """3D scene (depth cloud, hand, OTPs, boxes); depth and color; error, weight, speed and delay
+    plots; the event log. The time panel starts paused on the ``frame`` timeline."""
+    # the 3D view shows the first configuration's OTPs and boxes; the others are a click away
+    scene = rrb.Spatial3DView(
+        name=f"scene (robot frame), OTPs of {configs[0]}",
+        origin="world",
+        contents=["+ /world/**", *[f"- /world/otp/{c}/**" for c in configs[1:]]],
+        # from behind and above the robot's right shoulder, looking at the space between the two
+        eye_controls=rrb.EyeControls3D(
+            kind=rrb.Eye3DKind.Orbital, position=(1.3, -0.9, 1.9), look_target=(0.0, 0.7, 1.0), eye_up=(0.0, 0.0, 1.0)
+        ),
+    )
+    error_views = [
+        rrb.TimeSeriesView(name=f"|error| {c} (m)", origin=f"plots/error/{c}") for c in configs
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(scene, rrb.TextLogView(name="events", origin="events"), row_shares=[3, 1]),
+            rrb.Vertical(
+                rrb.Horizontal(
+                    rrb.Spatial2DView(name="depth", origin="world/camera", contents=["+ /world/camera/depth"]),
+                    rrb.Spatial2DView(name="color", origin="world/camera", contents=["+ /world/camera/color"]),
+                ),
+                rrb.Tabs(*error_views, active_tab=0),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(name="weight W", origin="plots/weight"),
+                    rrb.TimeSeriesView(name="hand speed (m/s)", origin="plots/speed"),
+                    rrb.TimeSeriesView(name="tracking delay (ms)", origin="plots/delay_ms"),
+                ),
+                row_shares=[2, 2, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline="frame", play_state="paused", expanded=True),
+        rrb.SelectionPanel(expanded=False),
+        rrb.BlueprintPanel(expanded=False),
+        collapse_panels=False,
+    )

@@ -1,0 +1,251 @@
+"""Log a session to Rerun: one entity tree (robot frame at ``world``, z up), three timelines
+(``frame``, ``sensor_time``, ``reach``), static things logged once.
+
+The 3D view back-projects the depth image through the camera's pinhole, so the scene cloud costs
+one compressed image per frame instead of a point cloud; only the hand region is logged as points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import rerun as rr
+
+from otpviz.evaluation.metrics import COARSE_BOX_M, FINE_BOXES_M
+from otpviz.session import SessionFrame
+from otpviz.geometry import CameraMount
+from otpviz.types import Event, TrackStatus
+
+def _rgb(*c: int) -> np.ndarray:
+    # numpy colors convert much faster than tuples, and this runs for every entity every frame
+    return np.array([c], dtype=np.uint8)
+
+
+GREEN, RED, GREY = _rgb(40, 200, 70), _rgb(230, 50, 40), _rgb(150, 150, 150)
+OTP_COLORS = {"static": _rgb(80, 140, 255), "dynamic": _rgb(255, 170, 0), "integrated": _rgb(255, 255, 255)}
+REGION, BOUNDARY, SEED, APPROX, HAND, TRAIL, TRUTH = (
+    _rgb(90, 170, 255), _rgb(255, 220, 0), _rgb(0, 255, 255), _rgb(255, 120, 0), _rgb(255, 255, 255), _rgb(200, 200, 200), _rgb(0, 255, 0))
+_NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to draw this frame
+LIMIT_EVERY_FRAMES = 15  # the box-limit lines need points along the time axis, not every frame
+REGION_MAX_POINTS = 1500
+TRAIL_FRAMES = 45
+
+
+@dataclass
+class SinkOptions:
+    log_color: bool = True
+    jpeg_quality: int = 80  # color images are logged as JPEG
+    depth_png: bool = False  # depth as PNG: 2.5x smaller files, 3 ms more per frame
+
+
+def box_inside(integrated: np.ndarray | None, reference: np.ndarray, half_sizes: np.ndarray) -> bool:
+    """Whether an OTP lies in the box of full size ``2 * half_sizes`` around the reference."""
+    return integrated is not None and bool(np.all(np.abs(integrated - reference) <= half_sizes))
+
+
+class RerunSink:
+    """A session sink writing to a ``rr.RecordingStream`` (file, viewer or both)."""
+
+    def __init__(
+        self,
+        rec: rr.RecordingStream,
+        configs: list[str],
+        mount: CameraMount | None,
+        info: dict[str, str],
+        options: SinkOptions = SinkOptions(),
+    ):
+        self.rec, self.configs, self.mount, self.options = rec, configs, mount, options
+        self._static_done = False
+        self._trail: list[np.ndarray] = []
+        self._info = info
+        self._peak_logged: set[str] = set()
+
+    # -- static ------------------------------------------------------------------------------
+
+    def _log_static(self, sf: SessionFrame) -> None:
+        rec, frame = self.rec, sf.frame
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        mount = self.mount
+        if mount is not None:
+            rec.log("world/camera", rr.Transform3D(translation=mount.position_m, mat3x3=mount.rotation), static=True)
+        if frame is not None:
+            intr = frame.intrinsics
+            rec.log(
+                "world/camera",
+                rr.Pinhole(
+                    focal_length=[intr.fx, intr.fy], principal_point=[intr.ppx, intr.ppy],
+                    resolution=[intr.width, intr.height], camera_xyz=rr.ViewCoordinates.RDF,
+                    image_plane_distance=0.12,
+                ),
+                static=True,
+            )
+        if sf.reference_otp is not None:
+            rec.log("world/otp/reference", rr.Points3D([sf.reference_otp], colors=_rgb(255, 0, 255), radii=0.02,
+                                                       labels=["reference OTP"]), static=True)
+        for name in self.configs:
+            for axis in "xyz":
+                rec.log(f"plots/error/{name}/{axis}", rr.SeriesLines(names=f"|error {axis}| (m)"), static=True)
+            for label, lim in (("coarse", COARSE_BOX_M), ("fine", np.full(3, FINE_BOXES_M[0]))):
+                for i, axis in enumerate("xyz"):
+                    rec.log(
+                        f"plots/error/{name}/limit_{label}_{axis}",
+                        rr.SeriesLines(colors=GREY, widths=1.0, names=f"{label} box {axis}: {lim[i]:.2f} m"),
+                        static=True,
+                    )
+            rec.log(f"plots/weight/{name}", rr.SeriesLines(names=f"W ({name})"), static=True)
+        rec.log("plots/speed", rr.SeriesLines(names="hand speed (m/s)"), static=True)
+        rec.log("plots/speed/peak", rr.SeriesPoints(colors=RED, markers="diamond", marker_sizes=6.0, names="peak detected"), static=True)
+        rec.log("plots/delay_ms", rr.SeriesLines(names="tracking delay (ms)"), static=True)
+        info_md = "\n".join(f"- **{k}**: {v}" for k, v in self._info.items())
+        rec.log("session/info", rr.TextDocument(info_md, media_type=rr.MediaType.MARKDOWN), static=True)
+        self._log_styles(sf)
+        self._static_done = True
+
+    # -- per frame ---------------------------------------------------------------------------
+
+    def on_frame(self, sf: SessionFrame) -> None:
+        if not self._static_done:
+            self._log_static(sf)
+        rec, obs = self.rec, sf.observation
+        rec.set_time("frame", sequence=obs.frame_number)
+        rec.set_time("sensor_time", duration=obs.t)
+        if sf.reach_pct is not None:
+            rec.set_time("reach", sequence=int(round(sf.reach_pct)))
+        else:
+            rec.disable_timeline("reach")
+        self._log_images(sf)
+        self._log_hand(sf)
+        for name in self.configs:
+            self._log_config(sf, name)
+        self._log_events(sf)
+
+    def _log_images(self, sf: SessionFrame) -> None:
+        frame, rec = sf.frame, self.rec
+        if frame is None:
+            return
+        depth = frame.depth
+        meter = 1.0 / frame.depth_scale if depth.dtype == np.uint16 else 1.0
+        if self.options.depth_png and depth.dtype == np.uint16:
+            import cv2
+
+            ok, png = cv2.imencode(".png", depth)
+            rec.log("world/camera/depth", rr.EncodedDepthImage(png.tobytes(), media_type="image/png", meter=meter,
+                                                               colormap=rr.components.Colormap.Turbo))
+        else:
+            rec.log("world/camera/depth", rr.DepthImage(depth, meter=meter, colormap=rr.components.Colormap.Turbo))
+        if frame.color is not None and self.options.log_color:
+            rec.log("world/camera/color", rr.Image(frame.color, color_model="RGB").compress(jpeg_quality=self.options.jpeg_quality))
+
+    def _log_styles(self, sf: SessionFrame) -> None:
+        """Colors, sizes and labels, logged once as static: per frame only positions (and box
+        colors) change, which keeps the per-frame logging cheap."""
+        rec = self.rec
+        styles = {
+            "world/hand/region": (REGION, 0.003, None),
+            "world/hand/boundary": (BOUNDARY, 0.004, None),
+            "world/hand/seed": (SEED, 0.012, "seed"),
+            "world/hand/approx": (APPROX, 0.012, "x_approx"),
+            "world/hand/position": (HAND, 0.02, "hand"),
+            "world/hand/truth": (TRUTH, 0.01, "true hand"),
+        }
+        for name in self.configs:
+            for kind in ("static", "dynamic", "integrated"):
+                styles[f"world/otp/{name}/{kind}"] = (OTP_COLORS[kind], 0.025 if kind == "integrated" else 0.015, f"{kind} ({name})")
+        for path, (color, radius, label) in styles.items():
+            rec.log(path, rr.Points3D.from_fields(colors=color, radii=radius, labels=label, show_labels=False), static=True)
+        rec.log("world/hand/trail", rr.LineStrips3D.from_fields(colors=TRAIL, radii=0.003), static=True)
+        if sf.reference_otp is not None:
+            for name in self.configs:
+                for label, half in (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2))):
+                    rec.log(f"world/otp/{name}/box/{label}", rr.Boxes3D.from_fields(
+                        centers=[sf.reference_otp], half_sizes=[half], radii=0.004 if label == "coarse" else 0.006,
+                        show_labels=False), static=True)
+
+    def _log_hand(self, sf: SessionFrame) -> None:
+        rec, obs = self.rec, sf.observation
+        mount = self.mount
+        to_robot = (lambda p: mount.to_robot(p)) if mount is not None else (lambda p: p)
+        if obs.status is TrackStatus.LOST or obs.position is None:
+            for path in ("region", "boundary", "seed", "approx", "position"):
+                rec.log(f"world/hand/{path}", rr.Points3D.from_fields(positions=_NONE))
+        else:
+            region = obs.region
+            if len(region) > REGION_MAX_POINTS:
+                region = region[:: int(np.ceil(len(region) / REGION_MAX_POINTS))]
+            pos = obs.position_robot if obs.position_robot is not None else to_robot(obs.position)
+            rec.log("world/hand/region", rr.Points3D.from_fields(positions=to_robot(region)))
+            rec.log("world/hand/boundary", rr.Points3D.from_fields(positions=to_robot(obs.boundary)))
+            rec.log("world/hand/seed", rr.Points3D.from_fields(positions=to_robot(obs.seed)[None]))
+            rec.log("world/hand/approx", rr.Points3D.from_fields(positions=to_robot(obs.approx)[None]))
+            rec.log("world/hand/position", rr.Points3D.from_fields(positions=pos[None]))
+            self._trail = (self._trail + [pos])[-TRAIL_FRAMES:]
+            if len(self._trail) > 1:
+                rec.log("world/hand/trail", rr.LineStrips3D.from_fields(strips=[np.array(self._trail)]))
+        if sf.truth is not None:
+            rec.log("world/hand/truth", rr.Points3D.from_fields(positions=sf.truth[None]))
+        rec.log("plots/delay_ms", rr.Scalars(obs.delay_ms))
+        step = next(iter(sf.steps.values()))
+        rec.log("plots/speed", rr.Scalars(step.speed_mps))
+
+    def _log_config(self, sf: SessionFrame, name: str) -> None:
+        rec, step, ref = self.rec, sf.steps[name], sf.reference_otp
+        base = f"world/otp/{name}"
+        for kind in ("static", "dynamic", "integrated"):
+            p = getattr(step, kind)
+            rec.log(f"{base}/{kind}", rr.Points3D.from_fields(positions=_NONE if p is None else p[None]))
+        rec.log(f"plots/weight/{name}", rr.Scalars(step.weight))
+        if Event.PEAK in step.events:
+            rec.log("plots/speed/peak", rr.Scalars(step.speed_mps))
+        if ref is None:
+            return
+        for label, half in (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2))):
+            inside = box_inside(step.integrated, ref, half)
+            color = GREY if step.integrated is None else (GREEN if inside else RED)
+            rec.log(f"{base}/box/{label}", rr.Boxes3D.from_fields(
+                colors=color, labels=f"{label} box ({name}): {'inside' if inside else 'outside'}"))
+        if step.integrated is not None:
+            err = np.abs(step.integrated - ref)
+            for i, axis in enumerate("xyz"):
+                rec.log(f"plots/error/{name}/{axis}", rr.Scalars(err[i]))
+        if sf.index % LIMIT_EVERY_FRAMES == 0:
+            self._log_limits(name)
+
+    def _log_limits(self, name: str) -> None:
+        for i, axis in enumerate("xyz"):
+            self.rec.log(f"plots/error/{name}/limit_coarse_{axis}", rr.Scalars(COARSE_BOX_M[i]))
+            self.rec.log(f"plots/error/{name}/limit_fine_{axis}", rr.Scalars(FINE_BOXES_M[0]))
+
+    def _log_events(self, sf: SessionFrame) -> None:
+        rec, obs = self.rec, sf.observation
+        lines = []
+        for e in obs.events:
+            lines.append((f"frame {obs.frame_number}: {e.replace('_', ' ')}" + (f" ({obs.reason})" if obs.reason else ""),
+                          rr.TextLogLevel.WARN if e == "track_lost" else rr.TextLogLevel.INFO))
+        if obs.status is TrackStatus.LOST and not obs.events:
+            lines.append((f"frame {obs.frame_number}: lost ({obs.reason})", rr.TextLogLevel.WARN))
+        for name, step in sf.steps.items():
+            if step.t != obs.t:
+                continue
+            for e in step.events:
+                lines.append((f"frame {obs.frame_number} [{name}]: {describe_event(e, step)}", rr.TextLogLevel.INFO))
+        for text, level in lines:
+            rec.log("events", rr.TextLog(text, level=level))
+
+    def close(self) -> None:
+        if self._static_done:  # close the limit lines at the last frame
+            for name in self.configs:
+                self._log_limits(name)
+        self.rec.flush()
+
+
+def describe_event(e: Event, step) -> str:
+    if e is Event.INTENT:
+        return f"intent detected, t_0 = {step.t0:.3f} s, t_f = {step.tf:.3f} s"
+    if e is Event.DYNAMIC_USABLE:
+        return f"t_s = {step.t:.3f} s: dynamic OTP usable"
+    if e is Event.PEAK:
+        return f"speed peak detected at {step.speed_mps:.2f} m/s: t_f -> {step.tf:.3f} s"
+    if e is Event.END_TIME:
+        return "end of prediction: t_f reached"
+    return "end of prediction: hand moving away"

@@ -1,0 +1,271 @@
+"""Sources: real .db3 files written by pyrealsense2 and read back, the synthetic renderer and its
+noise model, annotations, and the errors users see."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from otpviz.evaluation.datasets import DataError
+from otpviz.geometry import CameraMount, Intrinsics, project
+from otpviz.sources import body as B
+from otpviz.sources.annotations import read_annotation, write_annotation
+from otpviz.sources.realsense import LiveSource, RecordingSource, RecordingWriter, SourceError
+from otpviz.sources.synthetic import MeshBuilder, NoiseModel, Renderer, body_mesh, hand_center, scenario_motion, write_recording
+
+SMALL = Intrinsics.d435_depth(424, 240)
+
+
+def write_random(path, n=12, color=True, intr=SMALL, seed=0):
+    rng = np.random.default_rng(seed)
+    depth = [rng.integers(0, 6000, (intr.height, intr.width), dtype=np.uint16) for _ in range(n)]
+    colors = [rng.integers(0, 255, (intr.height, intr.width, 3), dtype=np.uint8) for _ in range(n)]
+    stamps = [12.5 + k / 30 for k in range(n)]
+    with RecordingWriter(path, intr, 30, depth_scale=0.00025, color=color) as w:
+        for k in range(n):
+            w.write(depth[k], stamps[k], 100 + k, colors[k] if color else None)
+    return depth, colors, stamps
+
+
+def test_db3_round_trip_is_exact(tmp_path):
+    path = tmp_path / "r.db3"
+    intr = Intrinsics(424, 240, 211.0, 212.0, 210.3, 119.8, "brown_conrady", (0.01, -0.02, 0.0, 0.0, 0.003))
+    depth, colors, stamps = write_random(path, intr=intr)
+    with RecordingSource(path) as src:
+        frames = list(src)
+        assert src.depth_scale == pytest.approx(0.00025, rel=1e-6)
+        got = src.intrinsics
+    assert [f.frame_number for f in frames] == list(range(100, 112))
+    for k, f in enumerate(frames):
+        np.testing.assert_array_equal(f.depth, depth[k])
+        np.testing.assert_array_equal(f.color, colors[k])
+        assert f.timestamp_s == pytest.approx(stamps[k], abs=1e-6)
+        np.testing.assert_allclose(f.depth_to_color, np.eye(4))
+    assert got.model == "brown_conrady"
+    np.testing.assert_allclose([got.fx, got.fy, got.ppx, got.ppy], [211.0, 212.0, 210.3, 119.8], rtol=1e-6)
+    np.testing.assert_allclose(got.coeffs, intr.coeffs, atol=1e-7)
+
+
+def test_playback_is_deterministic_and_complete(tmp_path):
+    path = tmp_path / "d.db3"
+    write_random(path, n=30, color=False)
+    runs = []
+    for _ in range(4):
+        with RecordingSource(path) as src:
+            runs.append([(f.frame_number, f.timestamp_s, int(f.depth[5, 7])) for f in src])
+    assert all(r == runs[0] for r in runs) and len(runs[0]) == 30
+
+
+def test_realtime_playback_is_paced(tmp_path):
+    import time
+
+    path = tmp_path / "p.db3"
+    write_random(path, n=15, color=False)
+    t0 = time.perf_counter()
+    with RecordingSource(path, realtime=True) as src:
+        n = len(list(src))
+    assert n == 15 and time.perf_counter() - t0 >= 14 / 30 * 0.9
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [(b"", "empty file"), (b"this is not sqlite" * 10, "cannot be read"), (None, "no such file")],
+)
+def test_bad_recordings_are_clear_errors(tmp_path, content, message):
+    path = tmp_path / "bad.db3"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(SourceError, match=message) as err:
+        RecordingSource(path).__enter__()
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_truncated_and_wrong_extension(tmp_path):
+    good = tmp_path / "g.db3"
+    write_random(good, n=10)
+    cut = tmp_path / "cut.db3"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 3])
+    with pytest.raises(SourceError, match="cut.db3"):
+        with RecordingSource(cut) as src:
+            list(src)
+    other = tmp_path / "x.mp4"
+    other.write_bytes(b"00")
+    with pytest.raises(SourceError, match="expected .db3 or .bag"):
+        RecordingSource(other).__enter__()
+
+
+def test_recording_without_depth_is_refused(tmp_path):
+    import pyrealsense2 as rs
+
+    path = tmp_path / "color_only.db3"
+    dev = rs.software_device()
+    sensor = dev.add_sensor("RGB Camera")
+    vs = rs.video_stream()
+    vs.type, vs.index, vs.uid, vs.width, vs.height, vs.fps, vs.bpp, vs.fmt = rs.stream.color, 0, 0, 64, 48, 30, 3, rs.format.rgb8
+    vs.intrinsics = Intrinsics.d435_depth(64, 48).to_rs()
+    profile = sensor.add_video_stream(vs)
+    rec = rs.recorder(str(path), dev)
+    q = rs.frame_queue(4)
+    sensor.open(profile)
+    sensor.start(q)
+    f = rs.software_video_frame()
+    f.pixels, f.stride, f.bpp, f.timestamp, f.frame_number = np.zeros((48, 64, 3), np.uint8), 64 * 3, 3, 1.0, 0
+    f.domain, f.profile = rs.timestamp_domain.hardware_clock, profile.as_video_stream_profile()
+    sensor.on_video_frame(f)
+    sensor.stop()
+    sensor.close()
+    del rec
+    with pytest.raises(SourceError, match="no depth stream"):
+        RecordingSource(path).__enter__()
+
+
+def test_no_camera_is_a_clear_error():
+    import pyrealsense2 as rs
+
+    if len(rs.context().query_devices()) > 0:
+        pytest.skip("a RealSense camera is connected")
+    with pytest.raises(SourceError, match="no RealSense camera connected"):
+        LiveSource().__enter__()
+    proc = subprocess.run([sys.executable, "-m", "otpviz", "live", "--save", "/tmp/never.rrd", "--force"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and proc.stderr.strip().startswith("otpviz: error: no RealSense camera")
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_renderer_matches_the_pinhole_model():
+    tilt = 12.0
+    mount = CameraMount(position_m=(0.0, 0.0, 1.2), tilt_deg=tilt)
+    r = Renderer(SMALL, mount, wall_y_m=2.5)
+    depth, color = r.render(_empty_body())
+    # rays that hit the wall (robot y = 2.5, its face at 2.5): z_cam = 2.5 / (cos t - ry sin t)
+    from otpviz.geometry import ray_table
+
+    rays = ray_table(SMALL)
+    t = np.radians(tilt)
+    expected = 2.5 / (np.cos(t) - rays[..., 1] * np.sin(t))
+    height = 1.2 - expected * (rays[..., 1] * np.cos(t) + np.sin(t))  # robot z where the ray meets the wall
+    hits_wall = (height > 0.05) & (height < 2.9)
+    np.testing.assert_allclose(depth[hits_wall], expected[hits_wall], rtol=1e-4)
+    assert color.shape == (240, 424, 3) and color.dtype == np.uint8
+
+
+def _empty_body():
+    m = MeshBuilder()
+    m.sphere(np.array([0.0, -5.0, -5.0]), 0.01, 0)  # out of view: the room alone
+    return m
+
+
+def test_ground_truth_hand_pixel_lies_on_the_hand():
+    m = scenario_motion("standing", 30.0, seed=1)
+    r = Renderer(SMALL, m.mount)
+    for k in (0, len(m.t) // 2, len(m.t) - 1):
+        depth, color = r.render(body_mesh(m.joints[k]))
+        hand_cam = m.mount.to_camera(hand_center(m.joints[k]))
+        u, v = (int(round(c)) for c in project(SMALL, hand_cam))
+        assert 0 <= u < 424 and 0 <= v < 240
+        assert abs(depth[v, u] - hand_cam[2]) < 0.06  # the surface of a 4.5 cm palm sphere
+        np.testing.assert_array_less(np.abs(color[v, u].astype(float) - B.PART_COLORS[B.SKIN]), 130)
+
+
+def test_noise_statistics_match_the_model():
+    rng = np.random.default_rng(0)
+    model = NoiseModel(edge_hole_prob=0.0, flying_prob=0.0, invalid_band=False)
+    for z in (0.8, 1.5, 3.0):
+        clean = np.full((240, 424), z)
+        noisy = model.apply(clean, SMALL.fx, rng)
+        sigma = model.sigma_m(np.array(z), SMALL.fx)
+        assert np.std(noisy - clean) == pytest.approx(sigma, rel=0.1)
+    # holes at depth edges and the left band
+    step = np.full((240, 424), 2.0)
+    step[:, 200:] = 1.0
+    noisy = NoiseModel().apply(step, SMALL.fx, rng)
+    assert (noisy[:, 199:201] == 0).mean() > 0.4  # edge pixels lose their depth half the time
+    band = int(SMALL.fx * 0.05 / 2.0)
+    assert np.all(noisy[:, : band - 1] == 0) and (noisy[:, band + 2 : 190] > 0).mean() > 0.99
+
+
+def test_synth_writes_a_recording_that_plays_back_with_its_ground_truth(tmp_path):
+    m = scenario_motion("standing", 30.0, seed=3)
+    m.t, m.joints = m.t[:20], m.joints[:20]
+    out = tmp_path / "s.db3"
+    sidecar = write_recording(m, out, SMALL, 30, seed=3)
+    assert sidecar["n_frames"] == 20 and len(sidecar["hand_truth"]) == 20
+    with RecordingSource(out) as src:
+        frames = list(src)
+    assert [f.frame_number for f in frames] == list(range(20))
+    np.testing.assert_allclose([f.timestamp_s for f in frames], m.t, atol=1e-6)
+    ann = read_annotation(out)
+    np.testing.assert_allclose(ann.truth_at(frames[5].timestamp_s), hand_center(m.joints[5]), atol=1e-4)
+    assert ann.mount.position_m == m.mount.position_m
+    # the same seed renders the same frames
+    out2 = tmp_path / "s2.db3"
+    write_recording(m, out2, SMALL, 30, seed=3)
+    with RecordingSource(out2) as src:
+        again = list(src)
+    assert all(np.array_equal(a.depth, b.depth) for a, b in zip(frames, again))
+
+
+def test_synth_from_a_dataset_skeleton(dev_set, tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "otpviz", "synth", "--motion", str(dev_set / "motion_normal_1_skeleton.npz"),
+         "-o", str(tmp_path / "m1.db3"), "--fps", "15"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((tmp_path / "m1.json").read_text())
+    src = json.loads((dev_set / "motion_normal_1.json").read_text())
+    assert meta["transfer_time"] == pytest.approx(src["transfer_time"])
+    assert np.linalg.norm(np.subtract(meta["reference_otp"], src["reference_otp"])) < 0.1
+    assert meta["n_frames"] == len(meta["hand_truth"]) and meta["fps"] == 15
+
+
+def test_paper_suite_lists_19_recordings():
+    assert len(B.PAPER_SUITE) == 19
+    assert all(name in B.SCENARIOS for name, _ in B.PAPER_SUITE)
+
+
+@pytest.mark.parametrize("name", list(B.SCENARIOS))
+def test_every_scenario_reaches_its_reference(name):
+    m = scenario_motion(name, 30.0, seed=0)
+    k = int(np.searchsorted(m.t, m.transfer_time - 1e-6))
+    assert np.linalg.norm(hand_center(m.joints[k]) - m.reference_otp) < 1e-9
+    assert 0.6 < m.reference_otp[2] < 1.5 and 0.2 < m.reference_otp[1] < 1.0
+    assert np.isfinite(m.joints).all()
+
+
+def test_annotations_round_trip_and_missing_keys(tmp_path):
+    rec = tmp_path / "mine.db3"
+    rec.write_bytes(b"x")
+    mount = CameraMount(position_m=(0.0, 0.1, 1.25), tilt_deg=8.0)
+    write_annotation(rec, [0.1, 0.6, 1.0], 2.5, [0.0, 1.3, 1.3], mount, scenario="test")
+    ann = read_annotation(rec)
+    assert ann.mount == mount and ann.transfer_time == 2.5 and ann.scenario == "test"
+    np.testing.assert_allclose(ann.reference_otp, [0.1, 0.6, 1.0])
+    with pytest.raises(DataError, match="--force"):
+        write_annotation(rec, [0, 0, 0], 1.0, [0, 1, 1], mount)
+    meta = json.loads((tmp_path / "mine.json").read_text())
+    del meta["camera"]
+    (tmp_path / "mine.json").write_text(json.dumps(meta))
+    with pytest.raises(DataError, match="camera"):
+        read_annotation(rec)
+    del meta["reference_otp"]
+    (tmp_path / "mine.json").write_text(json.dumps(meta))
+    with pytest.raises(DataError, match="reference_otp"):
+        read_annotation(rec)
+
+
+def test_synth_cli_errors(tmp_path):
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "otpviz", "synth", *args], capture_output=True, text=True, timeout=120)
+
+    for args, msg in [
+        (["--scenario", "nope", "-o", str(tmp_path / "a.db3")], "unknown scenario"),
+        (["--scenario", "standing", "-o", str(tmp_path / "a.bag")], ".db3"),
+        (["--scenario", "standing", "--motion", "x.npz", "-o", str(tmp_path / "a.db3")], "exactly one"),
+        (["--scenario", "standing", "-o", str(tmp_path / "a.db3"), "--resolution", "999x1"], "resolution"),
+        (["--motion", str(tmp_path / "missing_skeleton.npz"), "-o", str(tmp_path / "a.db3")], "no such file"),
+    ]:
+        proc = run(*args)
+        assert proc.returncode != 0 and msg in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

@@ -1,0 +1,236 @@
+"""The product: export the bundled recording to .rrd, read it back, render it in the real
+(headless) viewer, and the command line's errors."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BUNDLED = ROOT / "recordings" / "standing_handover.db3"
+GREEN, RED = np.array([40, 200, 70]), np.array([230, 50, 40])
+ENV = dict(os.environ, CI="1")  # no analytics from SDK or viewer
+
+
+def rerun_exe():
+    from otpviz.viz.app import rerun_executable
+
+    return rerun_executable()
+
+
+def otpviz(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "otpviz", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=ENV)
+
+
+@pytest.fixture(scope="module")
+def export_rrd(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "bundled.rrd"
+    proc = otpviz("export", BUNDLED, "-o", out, "-c", "paper", "-c", "fix")
+    assert proc.returncode == 0, proc.stderr
+    assert "wrote" in proc.stdout
+    return out
+
+
+def chunks_by_path(path):
+    from rerun.chunk import RrdReader
+
+    out = {}
+    for c in RrdReader(str(path)).stream():
+        out.setdefault(c.entity_path, []).append(c)
+    return out
+
+
+def rows(chunks):
+    return sum(c.num_rows for c in chunks if not c.is_static)
+
+
+def column(chunks, name):
+    values, frames = [], []
+    for c in chunks:
+        if c.is_static:
+            continue
+        b = c.to_record_batch()
+        if name in b.schema.names:
+            frames += b.column("frame").to_pylist()
+            values += b.column(name).to_pylist()
+    order = np.argsort(frames)
+    return np.array(frames)[order], [values[k] for k in order]
+
+
+def test_rrd_holds_every_entity_and_a_row_per_frame(export_rrd):
+    import json
+
+    n = json.loads(BUNDLED.with_suffix(".json").read_text())["n_frames"]
+    chunks = chunks_by_path(export_rrd)
+    expected = [
+        "/world/camera", "/world/camera/depth", "/world/camera/color", "/world/hand/region", "/world/hand/boundary",
+        "/world/hand/seed", "/world/hand/approx", "/world/hand/position", "/world/hand/trail", "/world/otp/reference",
+        "/events", "/plots/speed", "/plots/delay_ms", "/session/info",
+    ]
+    for cfg in ("paper", "fix"):
+        expected += [f"/world/otp/{cfg}/{k}" for k in ("static", "dynamic", "integrated", "box/coarse", "box/fine")]
+        expected += [f"/plots/error/{cfg}/{a}" for a in "xyz"] + [f"/plots/weight/{cfg}"]
+    missing = [p for p in expected if p not in chunks]
+    assert not missing, missing
+    for p in ("/world/camera/depth", "/world/camera/color", "/plots/delay_ms", "/world/otp/paper/box/fine"):
+        assert rows(chunks[p]) == n, p
+    timelines = set().union(*(c.timeline_names for c in chunks["/world/otp/paper/box/fine"]))
+    assert {"frame", "sensor_time", "reach"} <= timelines
+
+
+def test_rrd_explains_itself_and_carries_the_blueprint(export_rrd):
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(export_rrd))
+    assert len(reader.blueprints()) == 1 and len(reader.recordings()) == 1
+    (info,) = chunks_by_path(export_rrd)["/session/info"]
+    text = str(info.to_record_batch().to_pylist())
+    for needle in ("standing_handover.db3", "otpviz", "pyrealsense2", "rerun-sdk", "\"name\": \"paper\"", "initial_fixation"):
+        assert needle in text, needle
+    verify = subprocess.run([rerun_exe(), "rrd", "verify", str(export_rrd)], capture_output=True,
+                            text=True, timeout=120, env=ENV)
+    assert verify.returncode == 0, verify.stderr
+
+
+def test_boxes_are_red_before_convergence_and_green_after(export_rrd):
+    from otpviz.evaluation.metrics import FINE_BOXES_M
+    from otpviz.sources.annotations import read_annotation
+
+    ann = read_annotation(BUNDLED)
+    chunks = chunks_by_path(export_rrd)
+    frames, colors = column(chunks["/world/otp/paper/box/fine"], "Boxes3D:colors")
+    _, errs_x = column(chunks["/plots/error/paper/x"], "Scalars:scalars")
+    rgba = np.array([c[0] for c in colors], dtype=np.uint32)
+    rgb = np.stack([(rgba >> 24) & 255, (rgba >> 16) & 255, (rgba >> 8) & 255], axis=1)
+    green = np.all(rgb == GREEN, axis=1)
+    red = np.all(rgb == RED, axis=1)
+    assert green[-1] and red.any(), "the standing handover converges for the paper's method"
+    first_green_for_good = int(np.nonzero(~green)[0][-1]) + 1
+    assert red[first_green_for_good - 1]
+    assert np.all(green[first_green_for_good:])
+    # consistent with the errors logged in the plots: inside the 10 cm box from there on
+    assert ann.reference_otp is not None and FINE_BOXES_M[0] == 0.10
+    assert all(e[0] <= 0.05 + 1e-9 for e in errs_x[-(len(frames) - first_green_for_good):])
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def headless_viewer():
+    try:
+        exe = rerun_exe()
+    except FileNotFoundError as exc:
+        pytest.skip(str(exc))
+    port = _free_port()
+    proc = subprocess.Popen([exe, "--headless", "--bind", "127.0.0.1", "--port", str(port), "--window-size", "1600x900"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=ENV, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            pytest.skip(f"the headless viewer cannot start here: {proc.stdout.read().decode(errors='replace')[-300:]}")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                break
+        time.sleep(0.2)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.skip("the headless viewer did not open its port within 60 s")
+    import rerun.experimental as rx
+
+    yield rx.ViewerClient(f"rerun+http://127.0.0.1:{port}/proxy")
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+
+
+def _screenshot(viewer, frame, path):
+    viewer.set_time("frame", sequence=frame, play_state="paused")
+    time.sleep(2.0)
+    viewer.save_screenshot(str(path))
+    import cv2
+
+    return cv2.imread(str(path))[..., ::-1].astype(int)
+
+
+def _count(img, color):
+    return int((np.abs(img - color).sum(axis=-1) < 40).sum())
+
+
+def test_viewer_renders_boxes_turning_green(headless_viewer, export_rrd, tmp_path):
+    headless_viewer.open(str(export_rrd))
+    time.sleep(3.0)
+    early = _screenshot(headless_viewer, 50, tmp_path / "early.png")
+    late = _screenshot(headless_viewer, 88, tmp_path / "late.png")
+    for img in (early, late):
+        assert img.shape[0] >= 800 and img.std() > 20, "a blank screenshot"
+    assert _count(early, RED) > 100 and _count(early, RED) > 3 * _count(early, GREEN)
+    assert _count(late, GREEN) > 100 and _count(late, GREEN) > 3 * _count(late, RED)
+
+
+def test_interrupted_replay_leaves_a_valid_rrd(tmp_path):
+    out = tmp_path / "cut.rrd"
+    proc = subprocess.Popen([sys.executable, "-m", "otpviz", "replay", str(BUNDLED), "--realtime", "--save", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (out.exists() and out.stat().st_size > 2_000_000):
+        time.sleep(0.05)  # frames are arriving at real time: interrupt in the middle of the reach
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert "Traceback" not in stderr
+    n = rows(chunks_by_path(out)["/world/camera/depth"])
+    assert 0 < n < 91
+    verify = subprocess.run([rerun_exe(), "rrd", "verify", str(out)], capture_output=True, text=True,
+                            timeout=120, env=ENV)
+    assert verify.returncode == 0, verify.stderr
+
+
+def test_cli_errors_are_one_line(tmp_path, export_rrd):
+    def one_line(proc, *needles):
+        err = proc.stderr.strip()
+        assert proc.returncode != 0 and "Traceback" not in err and len(err.splitlines()) == 1, err
+        for n in needles:
+            assert n in err, err
+
+    one_line(otpviz("export", tmp_path / "missing.db3", "-o", tmp_path / "a.rrd"), "missing.db3", "no such")
+    one_line(otpviz("export", BUNDLED, "-o", export_rrd), "exists", "--force")
+    one_line(otpviz("export", BUNDLED, "-o", tmp_path / "nodir" / "a.rrd"), "does not exist")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    if os.access(locked, os.W_OK):  # root ignores permissions
+        locked.chmod(0o700)
+        blocker = tmp_path / "file"
+        blocker.write_text("x")
+        one_line(otpviz("export", BUNDLED, "-o", blocker / "a.rrd"), "does not exist")
+    else:
+        one_line(otpviz("export", BUNDLED, "-o", locked / "a.rrd"), "not writable")
+    one_line(otpviz("export", BUNDLED, "-o", tmp_path / "b.rrd", "-c", "nope"), "unknown config")
+    one_line(otpviz("replay", BUNDLED, "--save", tmp_path / "x.txt"), ".rrd")
+    env_no_display = {k: v for k, v in ENV.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-m", "otpviz", "replay", str(BUNDLED)], capture_output=True, text=True,
+                          env=env_no_display, timeout=120)
+    one_line(proc, "--web", "--save")
+
+
+def test_end_to_end_eval_on_a_recording_reports_tracking(tmp_path):
+    import json
+
+    out = tmp_path / "e.json"
+    proc = otpviz("eval", BUNDLED, "-c", "paper", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "tracking:" in proc.stdout
+    data = json.loads(out.read_text())
+    tr = data["tracking"]
+    assert set(tr) == {"frames", "lost_frames", "error_median_m", "error_p95_m", "delay_ms_median"}
+    assert tr["frames"] == 91 and tr["error_median_m"] < 0.02
+    assert data["configs"]["paper"]["end_10cm"] == 1.0
