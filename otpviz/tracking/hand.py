@@ -172,8 +172,8 @@ def locate_hand(
     boundary = region & (cv2.erode(region.view(np.uint8), _KERNEL3) == 0) & (ds2 < inner)
     # 4. x_approx: most boundary pixels within d_ms (a box of that size in the image)
     r_px = max(1, int(round(intr.fx * cfg.d_ms_m / float(sz))))
-    counts = cv2.boxFilter(boundary.view(np.uint8), cv2.CV_16U, (2 * r_px + 1, 2 * r_px + 1), normalize=False)
-    counts[~(region & (ds2 < cfg.approx_search_m**2))] = 0
+    counts = cv2.boxFilter(boundary.view(np.uint8), cv2.CV_32F, (2 * r_px + 1, 2 * r_px + 1), normalize=False)
+    counts[~(region & (ds2 < cfg.approx_search_m**2))] = -1.0  # the seed itself is always a candidate
     a = int(np.argmax(counts))
     ax, ay, az = X.flat[a], Y.flat[a], z.flat[a]
     # 5. mean shift (Eq. 1), in 3D
