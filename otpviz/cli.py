@@ -237,7 +237,7 @@ def synth_cmd(
             if out.exists() and not out.is_dir():
                 raise UserError(f"{out}: is a file; --suite writes a folder")
             out.mkdir(parents=True, exist_ok=True)
-            for k, (name, _height) in enumerate(bodies.PAPER_SUITE):
+            for k, name in enumerate(bodies.PAPER_SUITE):
                 jobs.append((out / f"paper_{k + 1:02d}_{name}.db3", lambda n=name, k=k: scenario_motion(n, fps, seed * 1000 + k)))
         elif motion is not None:
             jobs.append((out, lambda: dataset_motion(motion, fps)))

@@ -3,12 +3,14 @@ with a reason when it is absent."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DEV_SET = ROOT.parent / "shared" / "datasets" / "dynamic-handover" / "dev"
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # test helpers (rosbag1_writer)
 
 
 @pytest.fixture(scope="session")

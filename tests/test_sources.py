@@ -48,6 +48,24 @@ def test_db3_round_trip_is_exact(tmp_path):
     np.testing.assert_allclose(got.coeffs, intr.coeffs, atol=1e-7)
 
 
+def test_legacy_ros1_bag_plays_back(tmp_path):
+    from rosbag1_writer import write_realsense_bag
+
+    rng = np.random.default_rng(1)
+    depth = [rng.integers(0, 5000, (240, 424), dtype=np.uint16) for _ in range(12)]
+    stamps = [3.0 + k / 30 for k in range(12)]
+    path = tmp_path / "legacy.bag"
+    write_realsense_bag(str(path), depth, stamps, SMALL, depth_scale=0.001)
+    with RecordingSource(path) as src:
+        frames = list(src)
+        assert src.depth_scale == pytest.approx(0.001, rel=1e-6)
+        assert (src.intrinsics.width, src.intrinsics.height) == (424, 240)
+        assert src.intrinsics.fx == pytest.approx(SMALL.fx, rel=1e-6)
+    assert [f.frame_number for f in frames] == list(range(12))
+    assert all(np.array_equal(f.depth, depth[k]) for k, f in enumerate(frames))
+    np.testing.assert_allclose([f.timestamp_s for f in frames], stamps, atol=1e-6)
+
+
 def test_playback_is_deterministic_and_complete(tmp_path):
     path = tmp_path / "d.db3"
     write_random(path, n=30, color=False)
@@ -223,7 +241,8 @@ def test_synth_from_a_dataset_skeleton(dev_set, tmp_path):
 
 def test_paper_suite_lists_19_recordings():
     assert len(B.PAPER_SUITE) == 19
-    assert all(name in B.SCENARIOS for name, _ in B.PAPER_SUITE)
+    assert all(name in B.SCENARIOS for name in B.PAPER_SUITE)
+    assert B.SCENARIOS["normal"].height_m == 1.7 and B.SCENARIOS["tall"].height_m == 1.9
 
 
 @pytest.mark.parametrize("name", list(B.SCENARIOS))

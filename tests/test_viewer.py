@@ -24,6 +24,12 @@ def rerun_exe():
     return rerun_executable()
 
 
+def n_frames() -> int:
+    import json
+
+    return json.loads(BUNDLED.with_suffix(".json").read_text())["n_frames"]
+
+
 def otpviz(*args, timeout=600):
     return subprocess.run([sys.executable, "-m", "otpviz", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, env=ENV)
@@ -65,9 +71,7 @@ def column(chunks, name):
 
 
 def test_rrd_holds_every_entity_and_a_row_per_frame(export_rrd):
-    import json
-
-    n = json.loads(BUNDLED.with_suffix(".json").read_text())["n_frames"]
+    n = n_frames()
     chunks = chunks_by_path(export_rrd)
     expected = [
         "/world/camera", "/world/camera/depth", "/world/camera/color", "/world/hand/region", "/world/hand/boundary",
@@ -169,8 +173,8 @@ def _count(img, color):
 def test_viewer_renders_boxes_turning_green(headless_viewer, export_rrd, tmp_path):
     headless_viewer.open(str(export_rrd))
     time.sleep(3.0)
-    early = _screenshot(headless_viewer, 50, tmp_path / "early.png")
-    late = _screenshot(headless_viewer, 88, tmp_path / "late.png")
+    early = _screenshot(headless_viewer, 55, tmp_path / "early.png")  # reaching: outside the fine box
+    late = _screenshot(headless_viewer, 85, tmp_path / "late.png")  # after the transfer: inside
     for img in (early, late):
         assert img.shape[0] >= 800 and img.std() > 20, "a blank screenshot"
     assert _count(early, RED) > 100 and _count(early, RED) > 3 * _count(early, GREEN)
@@ -188,7 +192,7 @@ def test_interrupted_replay_leaves_a_valid_rrd(tmp_path):
     stdout, stderr = proc.communicate(timeout=60)
     assert "Traceback" not in stderr
     n = rows(chunks_by_path(out)["/world/camera/depth"])
-    assert 0 < n < 91
+    assert 0 < n < n_frames()
     verify = subprocess.run([rerun_exe(), "rrd", "verify", str(out)], capture_output=True, text=True,
                             timeout=120, env=ENV)
     assert verify.returncode == 0, verify.stderr
@@ -232,5 +236,5 @@ def test_end_to_end_eval_on_a_recording_reports_tracking(tmp_path):
     data = json.loads(out.read_text())
     tr = data["tracking"]
     assert set(tr) == {"frames", "lost_frames", "error_median_m", "error_p95_m", "delay_ms_median"}
-    assert tr["frames"] == 91 and tr["error_median_m"] < 0.02
+    assert tr["frames"] == n_frames() and tr["error_median_m"] < 0.02
     assert data["configs"]["paper"]["end_10cm"] == 1.0

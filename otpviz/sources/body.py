@@ -19,6 +19,8 @@ R_CLAV, R_SHOULDER, R_ELBOW, R_WRIST, R_HAND, R_TIP, R_THUMB = 11, 12, 13, 14, 1
 L_HIP, L_KNEE, L_ANKLE, L_FOOT, R_HIP, R_KNEE, R_ANKLE, R_FOOT = 18, 19, 20, 21, 22, 23, 24, 25
 HEAD, NOSE, L_EYE, L_EAR, R_EYE, R_EAR, L_HEEL, R_HEEL = 26, 27, 28, 29, 30, 31, 32, 33
 
+TEMPLATE_HEIGHT_M = 1.75  # the joint offsets below are a 1.75 m person's; others are scaled
+
 SKIN, SHIRT, PANTS, SHOES, OBJECT = 0, 1, 2, 3, 4
 PART_COLORS = np.array([[224, 172, 140], [40, 90, 170], [50, 50, 60], [30, 30, 30], [220, 60, 40]], dtype=float)
 
@@ -60,7 +62,7 @@ class Scenario:
     """A parametric static handover in the paper's setting (robot frame, m, s)."""
 
     name: str = "normal"
-    height_m: float = 1.75
+    height_m: float = 1.7
     start_m: tuple[float, float] = (0.0, 2.1)  # (x, y) where the human starts walking
     stop_y_m: float = 1.05  # chest distance from the robot when standing
     walk_speed_mps: float = 1.0
@@ -98,7 +100,7 @@ class Scenario:
     def otp(self) -> np.ndarray:
         if self.otp_m is not None:
             return np.asarray(self.otp_m, dtype=float)
-        s = self.height_m / 1.75
+        s = self.height_m / TEMPLATE_HEIGHT_M
         return np.array([-0.12, 0.5 * self.stop_y_m, 1.05 * s])
 
 
@@ -126,11 +128,10 @@ SCENARIOS: dict[str, Scenario] = {
 #: The paper's 19 recordings: receivers (5 at 1.7 m with postures, 2 tall), 4 givers with
 #: objects, one with both hands, 3 pre-grasps, 3 at the edge of the view, one long with waving.
 PAPER_SUITE = [
-    ("normal", 1.7), ("normal", 1.7), ("normal", 1.7), ("normal_close", 1.7), ("normal_far", 1.7),
-    ("tall", 1.9), ("tall", 1.9),
-    ("giver_bottle", 1.7), ("giver_bottle", 1.7), ("giver_bowl", 1.7), ("giver_box", 1.7),
-    ("two_hands", 1.7), ("table_pregrasp", 1.7), ("table_pregrasp", 1.7), ("hand_change", 1.7),
-    ("edge_giver", 1.7), ("edge_of_view", 1.7), ("edge_of_view_left", 1.7), ("wave", 1.7),
+    "normal", "normal", "normal", "normal_close", "normal_far", "tall", "tall",
+    "giver_bottle", "giver_bottle", "giver_bowl", "giver_box",
+    "two_hands", "table_pregrasp", "table_pregrasp", "hand_change",
+    "edge_giver", "edge_of_view", "edge_of_view_left", "wave",
 ]
 
 
@@ -139,7 +140,7 @@ def vary(s: Scenario, rng: np.random.Generator) -> Scenario:
     speed profile, where the human stops, where the hand goes."""
     x0, y0 = s.start_m
     stop = float(rng.uniform(0.95, 1.25))
-    k = s.height_m / 1.75
+    k = s.height_m / TEMPLATE_HEIGHT_M
     otp = (float(rng.uniform(-0.2, 0.05)), float(stop * rng.uniform(0.42, 0.58)), float(rng.uniform(0.95, 1.15) * k))
     x0 += float(rng.uniform(-0.15, 0.15))
     return replace(
@@ -157,7 +158,7 @@ def vary(s: Scenario, rng: np.random.Generator) -> Scenario:
 def scenario_skeletons(s: Scenario, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """(t (T,), joints (T, 34, 3), held object center (T, 3) or None) for a scenario."""
     t = np.arange(0.0, s.duration_s + 1e-9, 1.0 / fps)
-    k = s.height_m / 1.75
+    k = s.height_m / TEMPLATE_HEIGHT_M
     x0, y0 = s.start_m
     stop = np.array([x0 if not s.approach else 0.0, s.stop_y_m])
     start = np.array([x0, y0])

@@ -80,7 +80,7 @@ class _FramePairer:
 class RecordingSource:
     """Play a ``.db3`` or ``.bag`` recording deterministically."""
 
-    def __init__(self, path: Path, realtime: bool = False, queue_frames: int = 8) -> None:
+    def __init__(self, path: Path, realtime: bool = False, queue_frames: int = 30) -> None:
         self.path = Path(path)
         self.realtime = realtime
         self.queue_frames = queue_frames

@@ -238,7 +238,7 @@ def scenario_motion(name: str, fps: float, seed: int) -> SynthMotion:
         raise DataError(f"unknown scenario {name!r} (known: {', '.join(B.SCENARIOS)})")
     sc = B.vary(B.SCENARIOS[name], np.random.default_rng(seed))
     t, joints, obj = B.scenario_skeletons(sc, fps)
-    table = (-0.45 * sc.height_m / 1.75 - 0.1, sc.stop_y_m) if sc.pregrasp == "table" else None
+    table = (-0.45 * sc.height_m / B.TEMPLATE_HEIGHT_M - 0.1, sc.stop_y_m) if sc.pregrasp == "table" else None
     k = min(int(np.searchsorted(t, sc.transfer_s - 1e-6)), len(t) - 1)
     return SynthMotion(
         name=name, t=t, joints=joints, reference_otp=hand_center(joints[k]), transfer_time=sc.transfer_s,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import rerun as rr
 
@@ -127,15 +128,14 @@ class RerunSink:
         depth = frame.depth
         meter = 1.0 / frame.depth_scale if depth.dtype == np.uint16 else 1.0
         if self.options.depth_png and depth.dtype == np.uint16:
-            import cv2
-
             ok, png = cv2.imencode(".png", depth)
             rec.log("world/camera/depth", rr.EncodedDepthImage(png.tobytes(), media_type="image/png", meter=meter,
                                                                colormap=rr.components.Colormap.Turbo))
         else:
             rec.log("world/camera/depth", rr.DepthImage(depth, meter=meter, colormap=rr.components.Colormap.Turbo))
         if frame.color is not None and self.options.log_color:
-            rec.log("world/camera/color", rr.Image(frame.color, color_model="RGB").compress(jpeg_quality=self.options.jpeg_quality))
+            ok, jpg = cv2.imencode(".jpg", frame.color[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.options.jpeg_quality])
+            rec.log("world/camera/color", rr.EncodedImage(contents=jpg.tobytes(), media_type="image/jpeg"))
 
     def _log_styles(self, sf: SessionFrame) -> None:
         """Colors, sizes and labels, logged once as static: per frame only positions (and box
