@@ -503,18 +503,15 @@ def live_cmd(
                 raise UserError(f"--init-pixel must be U,V (two integers), got {init_pixel!r}") from None
             initializer = PixelInitializer(u, v)
         live = LiveConfig(width=w, height=h, fps=fps, record_to=record)
-        cam = LiveSource(live)
-        cam.__enter__()  # fail with "no camera" before any viewer starts
 
         def go(rec):
-            try:
-                session = Session(HandTracker(initializer=initializer, mount=mount), configs, None)
-                sink = RerunSink(rec, [c.name for c in configs], mount, session_info(cam.device_name, configs, None))
-                return run(cam, session, [sink])
-            finally:
-                cam.__exit__(None, None, None)
+            session = Session(HandTracker(initializer=initializer, mount=mount), configs, None)
+            sink = RerunSink(rec, [c.name for c in configs], mount, session_info(cam.device_name, configs, None))
+            return run(cam, session, [sink])
 
-        _view(go, configs, web, save, force, "live")
+        # the camera opens first, so "no camera" is said before any viewer starts
+        with LiveSource(live) as cam:
+            _view(go, configs, web, save, force, "live")
 
     _run(body)
 

@@ -21,6 +21,10 @@ from otpviz.types import Frame, HandObservation, Phase, PredictionStep, TrackSta
 
 log = logging.getLogger(__name__)
 
+#: Without a sidecar the human is assumed to start 2 m in front of the robot's chest, chest 0.2 m
+#: higher (the paper's approach from about 2 m); it fixes the interaction space and static OTP.
+UNANNOTATED_HUMAN_OFFSET_M = np.array([0.0, 2.0, 0.2])
+
 
 @dataclass
 class SessionFrame:
@@ -48,8 +52,11 @@ class Session:
         self.tracker = tracker
         self.configs = configs
         self.annotation = annotation
-        robot = annotation.robot_position if annotation else np.asarray(tracker.mount.position_m if tracker.mount else (0, 0, 1.1))
-        human = annotation.human_position if annotation else robot + np.array([0.0, 2.0, 0.2])
+        if annotation is not None:
+            robot, human = annotation.robot_position, annotation.human_position
+        else:  # a live camera or a recording without a sidecar: the paper's setting
+            robot = np.asarray(tracker.mount.position_m if tracker.mount else (0.0, 0.0, 1.1), dtype=float)
+            human = robot + UNANNOTATED_HUMAN_OFFSET_M
         self.predictors = {c.name: make_predictor(c, robot, human) for c in configs}
         self._last: dict[str, PredictionStep] = {}
         self.index = 0
