@@ -126,7 +126,7 @@ def test_eval_on_dev_motions_shape_range_determinism(dev_set):
         assert all(0.0 <= f <= 1.0 for f in fractions)
         assert summary["end_15cm"] >= summary["end_10cm"]
         assert all(e is None or 0 <= e < 5 for e in summary["end_error_median"].values())
-    assert len(j1["motions"]) == 8 * j1["n_motions"]
+    assert len(j1["motions"]) == len(CONFIGS) * j1["n_motions"]
     rec = j1["motions"][0]
     assert {"name", "config", "t0", "end_error", "in_coarse", "convergence_10cm"} <= set(rec)
 

@@ -47,7 +47,10 @@ def test_dynamic_otp_equals_true_end_point_after_first_frame():
     np.testing.assert_allclose(steps[-1].integrated, xf, atol=1e-9)
 
 
-@pytest.mark.parametrize("name", list(CONFIGS))
+PAPER_NAMES = [n for n in CONFIGS if n != "extended"]
+
+
+@pytest.mark.parametrize("name", PAPER_NAMES)
 def test_integrated_is_weighted_sum_and_weight_follows_eq3(name):
     cfg = CONFIGS[name]
     steps = run(cfg, reach(noise=0.002))
@@ -185,7 +188,7 @@ def test_arm_swing_sign_changes_do_not_end_prediction():
     assert not any(e is Event.END_AWAY for _, e in events(steps))
 
 
-@pytest.mark.parametrize("name", list(CONFIGS))
+@pytest.mark.parametrize("name", PAPER_NAMES)
 def test_causal(name):
     m = reach(noise=0.003, seed=5)
     full = run(CONFIGS[name], m)
@@ -223,9 +226,10 @@ def test_absurd_parameters_are_rejected(field, value):
 
 
 def test_eight_named_configs_and_alias():
-    assert list(CONFIGS) == ["fix+lin+tf", "fix+lin", "fix+tf", "fix", "lin+tf", "lin", "tf", "base"]
-    flags = {(c.initial_fixation, c.linear_weights, c.end_time_update) for c in CONFIGS.values()}
-    assert len(flags) == 8
+    assert list(CONFIGS) == ["fix+lin+tf", "fix+lin", "fix+tf", "fix", "lin+tf", "lin", "tf", "base", "extended"]
+    paper_eight = [c for c in CONFIGS.values() if isinstance(c, PredictorConfig)]
+    flags = {(c.initial_fixation, c.linear_weights, c.end_time_update) for c in paper_eight}
+    assert len(paper_eight) == 8 and len(flags) == 8
     paper = resolve_configs(["paper"])[0]
     assert paper.name == "paper" and replace(paper, name="fix+lin+tf") == CONFIGS["fix+lin+tf"]
     assert [c.name for c in resolve_configs(["all"])] == list(CONFIGS)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor
 from otpviz.prediction.otp import ALIASES, PAPER_CONFIGS, OTPPredictor, PredictorConfig
 
-#: Every configuration by name, in the order tables list them.
-CONFIGS: dict[str, PredictorConfig] = dict(PAPER_CONFIGS)
+#: Every configuration by name, in the order tables list them: the paper's eight, then ours.
+CONFIGS: dict[str, PredictorConfig | ExtendedConfig] = {**PAPER_CONFIGS, "extended": ExtendedConfig()}
 
 
 def resolve_configs(names: list[str] | None) -> list[PredictorConfig]:
@@ -27,6 +28,8 @@ def resolve_configs(names: list[str] | None) -> list[PredictorConfig]:
     return out
 
 
-def make_predictor(config: PredictorConfig, robot_position, human_position):
+def make_predictor(config, robot_position, human_position):
     """A fresh predictor for one reach; every predictor has ``update(t, hand, body=None)``."""
+    if isinstance(config, ExtendedConfig):
+        return ExtendedPredictor(config, robot_position, human_position)
     return OTPPredictor(config, robot_position, human_position)

@@ -239,13 +239,17 @@ class RerunSink:
         self.rec.flush()
 
 
+def _s(v: float | None) -> str:
+    return "unknown" if v is None else f"{v:.3f} s"
+
+
 def describe_event(e: Event, step) -> str:
     if e is Event.INTENT:
-        return f"intent detected, t_0 = {step.t0:.3f} s, t_f = {step.tf:.3f} s"
+        return f"intent detected, t_0 = {_s(step.t0)}, t_f = {_s(step.tf)}"
     if e is Event.DYNAMIC_USABLE:
         return f"t_s = {step.t:.3f} s: dynamic OTP usable"
     if e is Event.PEAK:
-        return f"speed peak detected at {step.speed_mps:.2f} m/s: t_f -> {step.tf:.3f} s"
+        return f"speed peak detected at {step.speed_mps:.2f} m/s: t_f -> {_s(step.tf)}"
     if e is Event.END_TIME:
         return "end of prediction: t_f reached"
     return "end of prediction: hand moving away"

@@ -1,0 +1,237 @@
+"""``extended``: an OTP predictor for people who walk while they reach (beyond the paper).
+
+The paper's method models the hand alone, in the robot frame. Here the hand is modelled relative
+to the moving body (the human's chest):
+
+* **Before the reach** the OTP is a prior: for a standing person the paper's static OTP (half-way
+  between robot and chest); for a walking one, where the chest will be when it is
+  ``transfer_distance_m`` from the robot plus the reaching hand's usual offset from the chest at the
+  transfer (in a frame pointing from the chest to the robot), handing over to the hand's own
+  extrapolation as that moment comes.
+* **Reach onset** is detected on the hand's speed *relative to the chest* (walking does not trigger
+  it); t_0 and x_0 are taken back to where that relative motion began.
+* **During the reach** the paper's inverted minimum-jerk model runs on the chest-relative hand, with
+  the end time from the relative speed peak (Feature 3, on a speed profile that is bell-shaped), and
+  the chest extrapolated to that end time. The result blends from the prior to the model linearly.
+* Velocities are least-squares slopes and ignore samples that jump faster than a hand can move
+  (tracking snaps of 0.25-0.57 m in 2-3 frames are in the data).
+
+Causal, no training at run time. The constants below were fitted on dev motions 0-249 of the
+dynamic-handover dataset (``../shared/datasets/dynamic-handover/dev``); 250-299 were held out.
+Robot frame, meters and seconds throughout.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from otpviz.prediction.minjerk import minjerk_progress
+from otpviz.prediction.otp import least_squares_velocity
+from otpviz.types import Event, Phase, PredictionStep
+
+
+@dataclass(frozen=True)
+class ExtendedConfig:
+    name: str = "extended"
+    description: str = "body-relative reach model: walking-path prior, chest-relative minimum jerk, robust velocities"
+    #: chest distance (horizontal) from the robot at the transfer: dev 0-249 mean 1.37 m (sd 0.17)
+    transfer_distance_m: float = 1.37
+    #: the OTP relative to the chest at the transfer, in (towards the robot, left of that, up):
+    #: dev 0-249 mean (0.467, 0.015, -0.028) m, sd (0.077, 0.127, 0.061)
+    otp_offset_m: tuple[float, float, float] = (0.467, 0.015, -0.028)
+    body_window: int = 30  # samples for the chest velocity (a second: steps sway the chest)
+    hand_window: int = 5  # samples for the relative hand velocity
+    onset_speed_mps: float = 0.4  # relative hand speed towards the robot that starts a reach ...
+    onset_frames: int = 2  # ... held this many frames ...
+    onset_extension_m: float = 0.2  # ... once the hand is this much farther out than lately (arm swing: +-0.12 m)
+    onset_lookback_s: float = 0.6  # t_0 goes back at most this far ...
+    rest_speed_mps: float = 0.15  # ... to the last sample where the hand moved out slower than this
+    default_reach_s: float = 0.6  # reach duration before the relative speed peak is seen
+    weight_before_peak: float = 0.25  # the model's share before the peak fixes its end time
+    peak_drop_ratio: float = 0.85  # the peak is past when the speed drops below this share of its max
+    max_hand_speed_mps: float = 6.0  # a sample implying more is a tracking snap, left out
+    min_approach_mps: float = 0.2  # below this the person is treated as standing
+    max_extrapolation_s: float = 1.0  # the walking path is extrapolated at most this far ahead
+    hand_blend_s: float = 0.15  # the walking prior hands over to the hand's extrapolation this close to the transfer
+    start_distance_m: float = 1.9  # predictions start when the chest is this close (or a reach starts)
+
+    def __post_init__(self) -> None:
+        ok = (0.3 <= self.transfer_distance_m <= 5.0 and 2 <= self.hand_window <= 50 and 2 <= self.body_window <= 100
+              and 0.05 <= self.default_reach_s <= 5.0 and 0.0 < self.peak_drop_ratio < 1.0)
+        if not ok:
+            raise ValueError(f"extended config {self.name!r}: absurd parameter value")
+
+
+class _Track:
+    """Recent samples of one point, without the ones that jump faster than ``max_speed``."""
+
+    def __init__(self, window: int, max_speed: float, max_rejected: int = 3) -> None:
+        self.samples: deque = deque(maxlen=window)
+        self.max_speed = max_speed
+        self.max_rejected = max_rejected
+        self.rejected = 0
+        self.last: np.ndarray | None = None
+
+    def add(self, t: float, x: np.ndarray) -> bool:
+        if self.samples:
+            t_prev, *p_prev = self.samples[-1]
+            if np.linalg.norm(x - np.asarray(p_prev)) > self.max_speed * max(t - t_prev, 1e-3):
+                self.rejected += 1
+                if self.rejected <= self.max_rejected:
+                    return False  # a snap: keep the velocity of the points around it
+                self.samples.clear()  # not a snap: the track moved for good, start over there
+        self.rejected = 0
+        self.samples.append((t, *x.tolist()))
+        self.last = x
+        return True
+
+    def velocity(self) -> np.ndarray:
+        return least_squares_velocity(self.samples)
+
+
+class ExtendedPredictor:
+    """Same interface as :class:`otpviz.prediction.otp.OTPPredictor`."""
+
+    def __init__(self, config: ExtendedConfig, robot_position, human_position) -> None:
+        self.config = config
+        self.robot = np.asarray(robot_position, dtype=float)
+        self.human = np.asarray(human_position, dtype=float)
+        self.body = _Track(config.body_window, config.max_hand_speed_mps)
+        self.rel = _Track(config.hand_window, config.max_hand_speed_mps)
+        self.rel_history: deque = deque(maxlen=60)  # (t, relative hand, relative speed)
+        self.t_last = -math.inf
+        self.t0: float | None = None
+        self.x0_rel: np.ndarray | None = None
+        self.tf: float | None = None
+        self.started: float | None = None
+        self.peak_done = False
+        self.max_speed = 0.0
+        self.onset_run = 0
+        self.phase = Phase.IDLE
+        self.last: PredictionStep | None = None
+
+    def update(self, t: float, hand_position, body_position=None) -> PredictionStep:
+        cfg = self.config
+        t = float(t)
+        hand = np.asarray(hand_position, dtype=float)
+        if hand.shape != (3,) or not np.isfinite(hand).all() or not math.isfinite(t):
+            raise ValueError(f"hand observation at t={t!r} is not a finite 3-vector")
+        if t <= self.t_last:
+            raise ValueError(f"observation times must increase: {t} after {self.t_last}")
+        self.t_last = t
+        chest = self.human if body_position is None else np.asarray(body_position, dtype=float)
+        if chest.shape != (3,) or not np.isfinite(chest).all():
+            chest = self.human
+        if self.phase is Phase.ENDED:
+            self.last = replace(self.last, t=t, events=())
+            return self.last
+        self.body.add(t, chest)
+        c = self.body.last
+        v_c = self.body.velocity()
+        v_c[2] = 0.0
+        self.rel.add(t, hand - c)
+        rel = self.rel.last
+        v_rel = self.rel.velocity()
+        speed_rel = float(np.linalg.norm(v_rel))
+        self.rel_history.append((t, rel, speed_rel))
+        events: list[Event] = []
+        near = float(np.linalg.norm(c[:2] - self.robot[:2])) < cfg.start_distance_m
+        if self.started is None and (near or self.t0 is not None):
+            self.started = t
+            events.append(Event.INTENT)
+
+        u, _ = self._frame(c)
+        toward = float(v_rel[:2] @ u)
+        if self.t0 is None:
+            ext = [float(h[1][:2] @ u) for h in self.rel_history]
+            reaching = toward > cfg.onset_speed_mps and ext[-1] - min(ext[-15:]) > cfg.onset_extension_m
+            self.onset_run = self.onset_run + 1 if (reaching and len(self.rel.samples) >= 3) else 0
+            if self.onset_run >= cfg.onset_frames:
+                self._start_reach(t, u)
+                events.append(Event.DYNAMIC_USABLE)
+        elif not self.peak_done:
+            self.max_speed = max(self.max_speed, speed_rel)
+            if speed_rel < cfg.peak_drop_ratio * self.max_speed and t - self.t0 > 0.1:
+                self.peak_done = True
+                t_peak = max(self.rel_history, key=lambda h: h[2] if h[0] >= self.t0 else -1)[0]
+                self.tf = t_peak + (t_peak - self.t0)
+                self.tf = max(self.tf, t + 1.0 / 30)
+                events.append(Event.PEAK)
+
+        v_hand = v_rel + v_c
+        prior = self._prior(c, v_c, hand, v_hand)
+        if self.t0 is None:
+            weight, dynamic, integrated = 0.0, None, prior
+        else:
+            if not self.peak_done:  # no end before the speed peak says when the reach ends
+                self.tf = max(self.tf, t + 1.0 / 30)
+            s = min((t - self.t0) / (self.tf - self.t0), 1.0)
+            prog = minjerk_progress(s)
+            rel_f = self.x0_rel + (rel - self.x0_rel) / max(prog, 1e-3)
+            # the chest where it will be at t_f
+            c_f = c + v_c * max(self.tf - t, 0.0)
+            dynamic = c_f + rel_f
+            weight = s if self.peak_done else min(s, cfg.weight_before_peak)
+            if prog < 0.02:
+                weight = 0.0
+            integrated = weight * dynamic + (1 - weight) * prior
+            if t >= self.tf:
+                self.phase = Phase.ENDED
+                integrated = dynamic
+                events.append(Event.END_TIME)
+        if self.phase is not Phase.ENDED:
+            self.phase = Phase.BLENDING if self.t0 is not None else Phase.FIXATION
+        if self.started is None:
+            self.last = PredictionStep(t=t, phase=Phase.IDLE, speed_mps=speed_rel)
+            return self.last
+        self.last = PredictionStep(
+            t=t, phase=self.phase, static=prior, dynamic=dynamic, integrated=integrated, weight=weight,
+            t0=self.started, ts=self.t0, tf=self.tf, speed_mps=speed_rel, events=tuple(events),
+        )
+        return self.last
+
+    # -- pieces ------------------------------------------------------------------------------
+
+    def _frame(self, chest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Horizontal unit vectors: chest -> robot, and left of it."""
+        d = self.robot[:2] - chest[:2]
+        n = float(np.linalg.norm(d))
+        u = d / n if n > 1e-6 else np.array([0.0, -1.0])
+        return u, np.array([-u[1], u[0]])
+
+    def _prior(self, c: np.ndarray, v_c: np.ndarray, hand: np.ndarray, v_hand: np.ndarray) -> np.ndarray:
+        """Standing: the paper's static OTP (half-way between robot and chest). Walking: where
+        the chest will be when it is ``transfer_distance_m`` from the robot, plus the usual hand
+        offset, moving over to the hand's own extrapolation as that moment comes."""
+        cfg = self.config
+        rel = c[:2] - self.robot[:2]
+        dist = float(np.linalg.norm(rel))
+        approach = -float(v_c[:2] @ rel) / max(dist, 1e-6)
+        if approach < cfg.min_approach_mps:
+            return 0.5 * (self.robot + c)
+        tau = min(max(dist - cfg.transfer_distance_m, 0.0) / approach, cfg.max_extrapolation_s)
+        c_T = c + v_c * tau
+        u, p = self._frame(c_T)
+        off = cfg.otp_offset_m
+        body = np.array([*(c_T[:2] + off[0] * u + off[1] * p), c_T[2] + off[2]])
+        w = math.exp(-tau / cfg.hand_blend_s)
+        return (1 - w) * body + w * (hand + v_hand * tau)
+
+    def _start_reach(self, t: float, u: np.ndarray) -> None:
+        """t_0 and x_0 go back to the last sample, within ``onset_lookback_s``, where the hand was
+        not yet moving out (relative speed towards the robot below ``rest_speed_mps``)."""
+        cfg = self.config
+        recent = [h for h in self.rel_history if h[0] >= t - cfg.onset_lookback_s]
+        onset = recent[0]
+        for prev, h in zip(reversed(recent[:-1]), reversed(recent[1:])):
+            dt = h[0] - prev[0]
+            if float((h[1][:2] - prev[1][:2]) @ u) / dt < cfg.rest_speed_mps:
+                onset = prev
+                break
+        self.t0, self.x0_rel = onset[0], onset[1].copy()
+        self.tf = max(self.t0 + cfg.default_reach_s, t + 1.0 / 30)
+        self.max_speed = 0.0
