@@ -19,6 +19,7 @@ from pathlib import Path
 import rerun as rr
 
 from otpviz import __version__
+from otpviz.geometry import CameraMount
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import Session, run
 from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
@@ -69,18 +70,11 @@ def process_recording(
 
     ann = optional_annotation(recording)
     names = [c.name for c in configs]
-    mount = ann.mount if ann else None
-    tracker = HandTracker(mount=mount) if mount else HandTracker(mount=_default_mount())
+    tracker = HandTracker(mount=ann.mount if ann else CameraMount())
     session = Session(tracker, configs, ann)
     sink = RerunSink(rec, names, tracker.mount, session_info(recording.name, configs, ann))
     with RecordingSource(recording, realtime=realtime) as source:
         return run(source, session, [sink], on_progress=on_progress)
-
-
-def _default_mount():
-    from otpviz.geometry import CameraMount
-
-    return CameraMount()
 
 
 def export(
