@@ -100,10 +100,11 @@ def check_depth(depth: np.ndarray, intr: Intrinsics) -> None:
 _KERNEL3 = np.ones((3, 3), np.uint8)
 
 
-def _finish(cfg: TrackerConfig, P: np.ndarray, region: np.ndarray, approx: np.ndarray) -> np.ndarray:
-    """Eq. 1 plus the surface-to-center correction along the viewing ray."""
-    near = region & (np.sum((P - approx) ** 2, axis=-1) < cfg.d_ms_m**2)
-    hand = P[near].mean(axis=0)
+def _mean_shift(cfg: TrackerConfig, region: np.ndarray, approx: np.ndarray) -> np.ndarray:
+    """Eq. 1 on the region's points (K, 3), plus the surface-to-center correction along the
+    viewing ray. ``approx`` is a region point, so the mean is never of nothing."""
+    near = region[np.sum((region - approx) ** 2, axis=1) < cfg.d_ms_m**2]
+    hand = near.mean(axis=0, dtype=np.float64)
     return hand + cfg.surface_to_center_m * hand / np.linalg.norm(hand)
 
 
@@ -175,16 +176,14 @@ def locate_hand(
     counts = cv2.boxFilter(boundary.view(np.uint8), cv2.CV_32F, (2 * r_px + 1, 2 * r_px + 1), normalize=False)
     counts[~(region & (ds2 < cfg.approx_search_m**2))] = -1.0  # the seed itself is always a candidate
     a = int(np.argmax(counts))
-    ax, ay, az = X.flat[a], Y.flat[a], z.flat[a]
+    approx = np.array([X.flat[a], Y.flat[a], z.flat[a]], dtype=np.float32)
+    points = np.column_stack([X[region], Y[region], zr])
     # 5. mean shift (Eq. 1), in 3D
-    near = region & ((X - ax) ** 2 + (Y - ay) ** 2 + (z - az) ** 2 < cfg.d_ms_m**2)
-    hand = np.array([X[near].mean(), Y[near].mean(), z[near].mean()], dtype=np.float64)
-    hand += cfg.surface_to_center_m * hand / np.linalg.norm(hand)
     return HandEstimate(
-        position=hand,
+        position=_mean_shift(cfg, points, approx),
         seed=np.array([sx, sy, sz], dtype=np.float64),
-        approx=np.array([ax, ay, az], dtype=np.float64),
-        region=np.column_stack([X[region], Y[region], zr]),
+        approx=approx.astype(np.float64),
+        region=points,
         boundary=np.column_stack([X[boundary], Y[boundary], z[boundary]]),
     )
 
@@ -238,9 +237,8 @@ def locate_hand_reference(
         dd = np.sum((candidates[chunk, None, :] - boundary[None, :, :]) ** 2, axis=-1)
         counts[chunk] = np.sum(dd < cfg.d_ms_m**2, axis=1)
     approx = candidates[int(np.argmax(counts))]
-    all_region = np.ones(len(region), dtype=bool)
     return HandEstimate(
-        position=_finish(cfg, region, all_region, approx),
+        position=_mean_shift(cfg, region, approx),
         seed=seed,
         approx=approx,
         region=region,
