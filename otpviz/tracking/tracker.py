@@ -73,10 +73,6 @@ class HandTracker:
         self._was_lost = False
         self._pending_events: list[str] = []
 
-    @property
-    def initializing(self) -> bool:
-        return self._job is not None
-
     def process(self, frame: Frame) -> list[HandObservation]:
         self.stats.frames += 1
         if (self._last_number is not None and frame.frame_number <= self._last_number) or frame.timestamp_s <= self._last_t:
@@ -155,10 +151,17 @@ class HandTracker:
         frame, started = job.frame, self.clock()
         try:
             start = job.result()
-            est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, start, self.config)
-        except (InitError, TrackingFailure) as exc:
+        except InitError as exc:
             return self._lost(frame, started, f"initialization failed: {exc}")
         event = "reinitialized" if self._was_lost else "initialized"
+        return self._restart(frame, started, start, event, "initialization failed")
+
+    def _restart(self, frame: Frame, started: float, start_m: np.ndarray, event: str, failure: str) -> HandObservation:
+        """Track from ``start_m`` (camera frame) with no motion history: (re-)initialization."""
+        try:
+            est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, start_m, self.config)
+        except TrackingFailure as exc:
+            return self._lost(frame, started, f"{failure}: {exc}")
         self._was_lost = False
         self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, None
         return self._observe(frame, TrackStatus.INITIALIZED, started, est=est, events=(event,))
@@ -167,12 +170,7 @@ class HandTracker:
         started = self.clock()
         anchor = self._reanchor(frame)
         if anchor is not None:
-            try:
-                est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, anchor, self.config)
-            except TrackingFailure as exc:
-                return self._lost(frame, started, f"re-anchoring failed: {exc}")
-            self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, None
-            return self._observe(frame, TrackStatus.INITIALIZED, started, est=est, events=("reanchored",))
+            return self._restart(frame, started, anchor, "reanchored", "re-anchoring failed")
         try:
             dt = frame.timestamp_s - self._prev_t
             # search where the hand should be now: at 2 m/s it moves 7 cm a frame, and the point
