@@ -405,8 +405,6 @@ def _frame_estimate(recording: Path) -> int:
 
 def _view(make_source_run, configs, web: bool, save: Optional[Path], force: bool, what: str):
     """Shared by replay and live: into a viewer (native or web on 127.0.0.1) or an .rrd."""
-    import rerun as rr
-
     from otpviz.viz.app import has_display, new_recording, start_viewer, stream_to_viewer
     from otpviz.viz.blueprint import default_blueprint
 

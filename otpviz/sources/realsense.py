@@ -222,12 +222,7 @@ class RecordingSource:
 
     def __exit__(self, *exc) -> None:
         self._abort.set()
-        for sensor, _ in self._sensors:
-            for call in (sensor.stop, sensor.close):
-                try:
-                    call()
-                except RuntimeError:
-                    pass
+        _release(sensor for sensor, _ in self._sensors)
         self._sensors = []
         self._playback = None
 
@@ -377,18 +372,18 @@ class RecordingWriter:
             pass
 
     def __exit__(self, *exc) -> None:
-        for sensor, _ in [self._depth] + ([self._color] if self.with_color else []):
-            for call in (sensor.stop, sensor.close):
-                try:
-                    call()
-                except RuntimeError:
-                    pass
+        _release(sensor for sensor, _ in [self._depth] + ([self._color] if self.with_color else []))
         del self._recorder  # finalizes the file
 
 
-def open_source(path: Path | None = None, realtime: bool = False, live: LiveConfig | None = None):
-    """A recording source for ``path``, or the live camera when ``path`` is None."""
-    return LiveSource(live or LiveConfig()) if path is None else RecordingSource(path, realtime=realtime)
+def _release(sensors) -> None:
+    """Stop and close each sensor; one that was never started or is already closed is fine."""
+    for sensor in sensors:
+        for call in (sensor.stop, sensor.close):
+            try:
+                call()
+            except RuntimeError:
+                pass
 
 
 def _device_name(device) -> str:

@@ -7,7 +7,6 @@ one compressed image per frame instead of a point cloud; only the hand region is
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -33,11 +32,9 @@ REGION_MAX_POINTS = 1500
 TRAIL_FRAMES = 45
 
 
-@dataclass
-class SinkOptions:
-    log_color: bool = True
-    jpeg_quality: int = 80  # color images are logged as JPEG
-    depth_png: bool = False  # depth as PNG: 2.5x smaller files, 3 ms more per frame
+JPEG_QUALITY = 80  # color is logged as JPEG; depth raw (rerun compresses chunks; PNG cost 3 ms/frame)
+#: (name, half sizes in m) of the precision boxes drawn around the reference OTP
+BOXES = (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2)))
 
 
 def box_inside(integrated: np.ndarray | None, reference: np.ndarray, half_sizes: np.ndarray) -> bool:
@@ -54,9 +51,8 @@ class RerunSink:
         configs: list[str],
         mount: CameraMount | None,
         info: dict[str, str],
-        options: SinkOptions = SinkOptions(),
     ):
-        self.rec, self.configs, self.mount, self.options = rec, configs, mount, options
+        self.rec, self.configs, self.mount = rec, configs, mount
         self._static_done = False
         self._trail: list[np.ndarray] = []
         self._info = info
@@ -127,14 +123,9 @@ class RerunSink:
             return
         depth = frame.depth
         meter = 1.0 / frame.depth_scale if depth.dtype == np.uint16 else 1.0
-        if self.options.depth_png and depth.dtype == np.uint16:
-            ok, png = cv2.imencode(".png", depth)
-            rec.log("world/camera/depth", rr.EncodedDepthImage(png.tobytes(), media_type="image/png", meter=meter,
-                                                               colormap=rr.components.Colormap.Turbo))
-        else:
-            rec.log("world/camera/depth", rr.DepthImage(depth, meter=meter, colormap=rr.components.Colormap.Turbo))
-        if frame.color is not None and self.options.log_color:
-            ok, jpg = cv2.imencode(".jpg", frame.color[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.options.jpeg_quality])
+        rec.log("world/camera/depth", rr.DepthImage(depth, meter=meter, colormap=rr.components.Colormap.Turbo))
+        if frame.color is not None:
+            ok, jpg = cv2.imencode(".jpg", frame.color[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
             rec.log("world/camera/color", rr.EncodedImage(contents=jpg.tobytes(), media_type="image/jpeg"))
 
     def _log_styles(self, sf: SessionFrame) -> None:
@@ -157,7 +148,7 @@ class RerunSink:
         rec.log("world/hand/trail", rr.LineStrips3D.from_fields(colors=TRAIL, radii=0.003), static=True)
         if sf.reference_otp is not None:
             for name in self.configs:
-                for label, half in (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2))):
+                for label, half in BOXES:
                     rec.log(f"world/otp/{name}/box/{label}", rr.Boxes3D.from_fields(
                         centers=[sf.reference_otp], half_sizes=[half], radii=0.004 if label == "coarse" else 0.006,
                         show_labels=False), static=True)
@@ -199,7 +190,7 @@ class RerunSink:
             rec.log("plots/speed/peak", rr.Scalars(step.speed_mps))
         if ref is None:
             return
-        for label, half in (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2))):
+        for label, half in BOXES:
             inside = box_inside(step.integrated, ref, half)
             color = GREY if step.integrated is None else (GREEN if inside else RED)
             rec.log(f"{base}/box/{label}", rr.Boxes3D.from_fields(
