@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from otpviz.prediction.minjerk import minjerk_progress
-from otpviz.prediction.otp import least_squares_velocity
+from otpviz.prediction.otp import check_observation, least_squares_velocity
 from otpviz.types import Event, Phase, PredictionStep
 
 
@@ -116,12 +116,7 @@ class ExtendedPredictor:
 
     def update(self, t: float, hand_position, body_position=None) -> PredictionStep:
         cfg = self.config
-        t = float(t)
-        hand = np.asarray(hand_position, dtype=float)
-        if hand.shape != (3,) or not np.isfinite(hand).all() or not math.isfinite(t):
-            raise ValueError(f"hand observation at t={t!r} is not a finite 3-vector")
-        if t <= self.t_last:
-            raise ValueError(f"observation times must increase: {t} after {self.t_last}")
+        t, hand = check_observation(t, hand_position, self.t_last)
         self.t_last = t
         chest = self.human if body_position is None else np.asarray(body_position, dtype=float)
         if chest.shape != (3,) or not np.isfinite(chest).all():

@@ -115,6 +115,18 @@ def least_squares_velocity(samples) -> np.ndarray:
     return np.array([sum(d * s[i] for d, s in zip(dts, samples)) / denom for i in (1, 2, 3)])
 
 
+def check_observation(t, hand_position, t_last: float) -> tuple[float, np.ndarray]:
+    """(t, hand) as float and 3-vector; ValueError unless finite and later than ``t_last`` (s)."""
+    t = float(t)
+    x = np.asarray(hand_position, dtype=float)
+    # plain-float checks: this runs on every frame of every configuration
+    if x.shape != (3,) or not all(map(math.isfinite, (t, *x.tolist()))):
+        raise ValueError(f"hand observation at t={t!r} is not a finite 3-vector")
+    if t <= t_last:
+        raise ValueError(f"observation times must increase: {t} after {t_last}")
+    return t, x
+
+
 def _finite_vec3(v, what: str) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if a.shape != (3,) or not np.isfinite(a).all():
@@ -183,13 +195,8 @@ class OTPPredictor:
     def update(self, t: float, hand_position, body_position=None) -> PredictionStep:
         """One hand observation: time ``t`` (s, strictly increasing), position (robot frame, m).
         ``body_position``: the human's chest (m), if tracked; used once, at t_0."""
-        t = float(t)
-        x = np.asarray(hand_position, dtype=float)
+        t, x = check_observation(t, hand_position, self._samples[-1][0] if self._samples else -math.inf)
         sample = (t, *x.tolist())
-        if x.shape != (3,) or not all(map(math.isfinite, sample)):
-            raise ValueError(f"hand observation at t={t!r} is not a finite 3-vector")
-        if self._samples and t <= self._samples[-1][0]:
-            raise ValueError(f"observation times must increase: {t} after {self._samples[-1][0]}")
         self._samples.append(sample)
         v = least_squares_velocity(self._samples)
         speed = math.hypot(*v.tolist())
