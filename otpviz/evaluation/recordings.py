@@ -61,9 +61,7 @@ def evaluate_recordings(
         tracking.delays_ms += sink.delays_ms
         if on_recording is not None:
             on_recording(path)
-    result = EvalResult(configs=names, scores=scores, n_skipped=skipped)
-    result.tracking = tracking.tracking() if tracking.frames else None
-    if result.tracking is not None and not tracking.errors_m:
-        result.tracking = None  # no ground truth in these sidecars
-    return result
+    # tracking figures need ground truth; sidecars of real recordings have none
+    return EvalResult(configs=names, scores=scores, n_skipped=skipped,
+                      tracking=tracking.tracking() if tracking.errors_m else None)
 
