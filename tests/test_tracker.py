@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, project, ray_table
-from otpviz.sources.analytic import DEPTH_SCALE, depth_frame, person_scene
+from otpviz.sources.analytic import DEPTH_SCALE, Scene, depth_frame, person_scene
 from otpviz.tracking.hand import TrackerConfig, locate_hand, locate_hand_reference
 from otpviz.tracking.init import AsyncInitializer, DepthInitializer, InitError, Initializer, PixelInitializer
 from otpviz.tracking.tracker import HandTracker
@@ -44,7 +44,7 @@ def test_fast_path_finds_hand_center(intr, k):
     assert np.all(np.linalg.norm(est.region - est.seed, axis=1) < TrackerConfig().region_radius_m)
 
 
-@pytest.mark.parametrize("k", [0, 1, 2])
+@pytest.mark.parametrize("k", range(len(POSES)))
 def test_fast_and_reference_paths_agree(k):
     hand = POSES[k]
     depth = units(hand, VGA)
@@ -52,6 +52,23 @@ def test_fast_and_reference_paths_agree(k):
     ref = locate_hand_reference(depth, DEPTH_SCALE, VGA, hand + [0.03, 0.02, -0.05], TrackerConfig())
     assert np.linalg.norm(fast.position - ref.position) < 0.01
     assert np.linalg.norm(ref.position - hand) < 0.01
+
+
+@pytest.mark.parametrize("k", range(len(POSES)))
+def test_tracking_walks_down_a_plain_forearm_to_its_end(k):
+    """No hand sphere to find: a capsule forearm whose two parallel edges give the same boundary
+    counts all along. From a seed 10 cm up the arm, the tracker must move to the arm's end."""
+    end = POSES[k]
+    shoulder = np.array([0.2, -0.05, 1.6])
+    elbow = 0.5 * (shoulder + end) + [0.05, 0.1, 0.05]
+    scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
+    scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035)
+    depth = np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
+    up_the_arm = (elbow - end) / np.linalg.norm(elbow - end)
+    position = end + 0.10 * up_the_arm
+    for _ in range(5):
+        position = locate_hand(depth, DEPTH_SCALE, VGA, position, TrackerConfig()).position
+    assert np.linalg.norm(position - end) < 0.015
 
 
 def test_follows_hand_at_2_mps_at_30_fps():
@@ -113,6 +130,72 @@ def test_depth_initializer_finds_the_extremity_nearest_the_robot():
     (obs,) = tracker.process(frame)
     assert obs.status is TrackStatus.INITIALIZED and obs.events == ("initialized",)
     assert np.linalg.norm(obs.position - hand) < 0.01
+
+
+def standing_person(mount, right_hand=None, left_hand=(0.25, 1.5, 0.8), y_m=1.5, table=False):
+    """A 1.75 m person facing the robot, built in the robot frame (m): torso, head, legs, the
+    right arm to ``right_hand`` (None: no right arm in view), the left arm to ``left_hand``;
+    optionally a table top nearer the camera, wider and with more pixels than the person."""
+    scene = Scene(wall_z_m=6.0)
+
+    def capsule(a, b, r):
+        scene.add_capsule(mount.to_camera(np.array(a, float)), mount.to_camera(np.array(b, float)), r)
+
+    capsule((0, y_m, 0.95), (0, y_m, 1.4), 0.16)
+    scene.add_sphere(mount.to_camera(np.array([0, y_m, 1.63])), 0.1)
+    for x in (-0.1, 0.1):
+        capsule((x, y_m, 0.05), (x, y_m, 0.9), 0.07)
+    for side, hand in ((-1, right_hand), (1, left_hand)):
+        if hand is not None:
+            shoulder = np.array([side * 0.2, y_m, 1.42])
+            hand = np.array(hand, float)
+            elbow = 0.5 * (shoulder + hand) + [side * 0.04, 0.03, 0.0]
+            capsule(shoulder, elbow, 0.045)
+            capsule(elbow, hand, 0.04)
+    if table:
+        for y in np.arange(0.8, 1.1, 0.05):
+            capsule((-0.6, y, 0.7), (0.6, y, 0.7), 0.05)
+    return scene
+
+
+def test_depth_initializer_finds_a_hanging_hand_at_the_end_of_the_arm():
+    """Beside the hip, swung back, the right hand is not the arm's point nearest the robot:
+    its end is the arm's lowest point."""
+    mount = CameraMount()
+    hand = np.array([-0.3, 1.6, 0.75])
+    frame = depth_frame(standing_person(mount, right_hand=hand).render(VGA), VGA, 0.0, 0)
+    found = mount.to_robot(DepthInitializer(mount).detect(frame))
+    assert np.linalg.norm(found - hand) < 0.05
+    (obs,) = HandTracker(mount=mount).process(frame)
+    assert np.linalg.norm(obs.position_robot - hand) < 0.05
+
+
+def test_depth_initializer_takes_the_tallest_blob_not_the_biggest():
+    mount = CameraMount()
+    hand = np.array([-0.1, 1.0, 1.1])  # reaching towards the robot, above the table
+    frame = depth_frame(standing_person(mount, right_hand=hand, y_m=2.0, table=True).render(VGA), VGA, 0.0, 0)
+    found = mount.to_robot(DepthInitializer(mount).detect(frame))
+    assert np.linalg.norm(found - hand) < 0.06, found
+
+
+def test_reanchoring_never_swaps_to_the_other_hand():
+    """With the right arm out of view, a fresh start may take the left hand, but re-anchoring a
+    running track may not: that would swap a drifting track for a wrong one."""
+    mount = CameraMount()
+    frame = depth_frame(standing_person(mount, left_hand=(0.2, 1.0, 1.1)).render(VGA), VGA, 0.0, 0)
+    init = DepthInitializer(mount)
+    assert np.linalg.norm(mount.to_robot(init.detect(frame)) - [0.2, 1.0, 1.1]) < 0.06
+    assert init.reanchor(frame) is None
+    assert PixelInitializer(10, 10).reanchor(frame) is None
+
+
+def test_a_pixel_initializer_never_pulls_the_track_back_to_its_pixel():
+    frames = list(reach_frames(SMALL, n=15))
+    u, v = (int(round(c)) for c in project(SMALL, frames[0][0]))
+    tracker = HandTracker(initializer=PixelInitializer(u, v), mount=CameraMount())
+    out = [(hand, o) for hand, f in frames for o in tracker.process(f)]
+    assert all("reanchored" not in o.events for _, o in out)
+    assert max(np.linalg.norm(o.position - hand) for hand, o in out[1:]) < 0.03
 
 
 def test_depth_initializer_without_a_person():

@@ -3,7 +3,9 @@
 Per frame, from the previous hand position x_prev (camera frame, m):
 seed = the point closest to x_prev; hand region = points within ``region_radius_m`` of the seed;
 boundary = the region's edge; x_approx = the region point with the most boundary points within
-``d_ms_m``; x_hand = mean of the region points within ``d_ms_m`` of x_approx (Eq. 1).
+``d_ms_m``; x_hand = mean of the region points within ``d_ms_m`` of x_approx (Eq. 1). One
+addition: x_approx also favours points far from where the region's sphere cuts the arm
+(``extremity_weight``), because the paper's hand is the end of the arm.
 
 The fast path works in a pixel window around the projection of x_prev and never builds the
 full cloud: crop, deproject the window, sphere mask, boundary by erosion of the mask, boundary
@@ -42,6 +44,10 @@ class TrackerConfig:
     #: x_approx is sought among region points this close to the seed: the hand is where it was
     #: predicted to be, not wherever the region's edge is busiest (arm against torso)
     approx_search_m: float = 0.08
+    #: x_approx scores its boundary count (as a fraction of the best candidate's) plus this
+    #: times its distance from where the sphere cuts the arm (in region radii): a hand is the
+    #: end of its arm, while boundary counts alone tie along a forearm's two parallel edges
+    extremity_weight: float = 0.4
     #: the visible surface lies in front of the hand's center; move x_hand this far along the ray
     surface_to_center_m: float = 0.025
 
@@ -57,6 +63,7 @@ class TrackerConfig:
             "surface_to_center_m": 0.0 <= self.surface_to_center_m <= 0.2,
             "cut_margin_m": 0.0 <= self.cut_margin_m < self.region_radius_m,
             "approx_search_m": 0.0 < self.approx_search_m <= self.region_radius_m,
+            "extremity_weight": 0.0 <= self.extremity_weight <= 10.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -100,11 +107,12 @@ def check_depth(depth: np.ndarray, intr: Intrinsics) -> None:
 _KERNEL3 = np.ones((3, 3), np.uint8)
 
 
-def _mean_shift(cfg: TrackerConfig, region: np.ndarray, approx: np.ndarray) -> np.ndarray:
-    """Eq. 1 on the region's points (K, 3), plus the surface-to-center correction along the
+def _mean_shift(cfg: TrackerConfig, xs: np.ndarray, ys: np.ndarray, zs: np.ndarray, approx: np.ndarray) -> np.ndarray:
+    """Eq. 1 on the region's point coordinates (three (K,) arrays: separate contiguous arrays
+    are 3x faster than a (K, 3) one here), plus the surface-to-center correction along the
     viewing ray. ``approx`` is a region point, so the mean is never of nothing."""
-    near = region[np.sum((region - approx) ** 2, axis=1) < cfg.d_ms_m**2]
-    hand = near.mean(axis=0, dtype=np.float64)
+    near = np.flatnonzero((xs - approx[0]) ** 2 + (ys - approx[1]) ** 2 + (zs - approx[2]) ** 2 < cfg.d_ms_m**2)
+    hand = np.array([float(c.take(near).sum()) for c in (xs, ys, zs)]) / len(near)
     return hand + cfg.surface_to_center_m * hand / np.linalg.norm(hand)
 
 
@@ -169,21 +177,32 @@ def locate_hand(
         raise TrackingFailure(f"hand region fills {fill:.0%} of its sphere: a flat surface, not a hand")
 
     # 3. boundary: the region mask's edge, minus where the sphere cuts the arm
-    inner = (cfg.region_radius_m - cfg.cut_margin_m) ** 2
-    boundary = region & (cv2.erode(region.view(np.uint8), _KERNEL3) == 0) & (ds2 < inner)
-    # 4. x_approx: most boundary pixels within d_ms (a box of that size in the image)
+    edge = region & (cv2.erode(region.view(np.uint8), _KERNEL3) == 0)
+    boundary = edge & (ds2 < (cfg.region_radius_m - cfg.cut_margin_m) ** 2)
+    # the cut: region pixels next to the same surface continuing outside the sphere (a
+    # neighbour at a similar depth, unlike the background behind a silhouette)
+    beyond = valid & ~region & (np.abs(z - sz) < cfg.region_radius_m + cfg.cut_margin_m)
+    cut = region & (cv2.dilate(beyond.view(np.uint8), _KERNEL3) > 0)
+    # 4. x_approx: most boundary pixels within d_ms (a box of that size in the image), and far
+    #    from the cut
     r_px = max(1, int(round(intr.fx * cfg.d_ms_m / float(sz))))
     counts = cv2.boxFilter(boundary.view(np.uint8), cv2.CV_32F, (2 * r_px + 1, 2 * r_px + 1), normalize=False)
-    counts[~(region & (ds2 < cfg.approx_search_m**2))] = -1.0  # the seed itself is always a candidate
-    a = int(np.argmax(counts))
+    candidates = np.flatnonzero(region & (ds2 < cfg.approx_search_m**2))  # the seed is one
+    score = counts.ravel()[candidates]
+    cuts = np.flatnonzero(cut)
+    if cfg.extremity_weight > 0 and len(cuts):
+        # (a hand-rolled mean: np.mean on these small index sets costs more than the rest)
+        from_cut2 = sum((c.take(candidates) - c.take(cuts).sum() / len(cuts)) ** 2 for c in (X.ravel(), Y.ravel(), z.ravel()))
+        score = score / max(float(score.max()), 1.0) + (cfg.extremity_weight / cfg.region_radius_m) * np.sqrt(from_cut2)
+    a = int(candidates[np.argmax(score)])
     approx = np.array([X.flat[a], Y.flat[a], z.flat[a]], dtype=np.float32)
-    points = np.column_stack([X[region], Y[region], zr])
+    xr, yr = X[region], Y[region]
     # 5. mean shift (Eq. 1), in 3D
     return HandEstimate(
-        position=_mean_shift(cfg, points, approx),
+        position=_mean_shift(cfg, xr, yr, zr, approx),
         seed=np.array([sx, sy, sz], dtype=np.float64),
         approx=approx.astype(np.float64),
-        region=points,
+        region=np.column_stack([xr, yr, zr]),
         boundary=np.column_stack([X[boundary], Y[boundary], z[boundary]]),
     )
 
@@ -218,7 +237,8 @@ def locate_hand_reference(
     if d2[k] > cfg.search_radius_m**2:
         raise TrackingFailure(f"no point within {cfg.search_radius_m:.2f} m of the previous hand position")
     seed = cloud[k]
-    region = cloud[np.sum((cloud - seed) ** 2, axis=1) < cfg.region_radius_m**2]
+    ds2 = np.sum((cloud - seed) ** 2, axis=1)
+    region = cloud[ds2 < cfg.region_radius_m**2]
     if len(region) < cfg.min_region_points:
         raise TrackingFailure(f"hand region has only {len(region)} points")
     # open3d's boundary test looks for angular gaps among neighbours; on a depth cloud the
@@ -229,16 +249,21 @@ def locate_hand_reference(
     _, is_boundary = pcd.compute_boundary_points(radius=0.025, max_nn=30)
     boundary = pcd.point.positions.numpy().astype(np.float64)[is_boundary.numpy().astype(bool)]
     boundary = boundary[np.sum((boundary - seed) ** 2, axis=1) < (cfg.region_radius_m - cfg.cut_margin_m) ** 2]
+    # the cut: where the surface leaves the sphere (the cloud in a thin shell outside it)
+    cut = cloud[(ds2 >= cfg.region_radius_m**2) & (ds2 < (cfg.region_radius_m + cfg.cut_margin_m) ** 2)]
     if len(boundary) == 0:
         raise TrackingFailure("hand region has no boundary")
     candidates = region[np.sum((region - seed) ** 2, axis=1) < cfg.approx_search_m**2]
-    counts = np.zeros(len(candidates), dtype=np.int64)
+    counts = np.zeros(len(candidates), dtype=np.float64)
     for chunk in np.array_split(np.arange(len(candidates)), max(1, len(candidates) // 2048)):
         dd = np.sum((candidates[chunk, None, :] - boundary[None, :, :]) ** 2, axis=-1)
         counts[chunk] = np.sum(dd < cfg.d_ms_m**2, axis=1)
+    if cfg.extremity_weight > 0 and len(cut):
+        from_cut = np.linalg.norm(candidates - cut.mean(axis=0), axis=1)
+        counts = counts / max(counts.max(), 1.0) + (cfg.extremity_weight / cfg.region_radius_m) * from_cut
     approx = candidates[int(np.argmax(counts))]
     return HandEstimate(
-        position=_mean_shift(cfg, region, approx),
+        position=_mean_shift(cfg, *region.T.copy(), approx),
         seed=seed,
         approx=approx,
         region=region,

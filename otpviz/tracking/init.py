@@ -60,6 +60,11 @@ class Initializer:
     def detect(self, frame: Frame) -> np.ndarray:
         raise NotImplementedError
 
+    def reanchor(self, frame: Frame) -> np.ndarray | None:
+        """A confident fresh hand position (camera frame, m) for a tracker that may have drifted,
+        or None. Only initializers that look at the whole person can say; a fixed pixel cannot."""
+        return None
+
     def begin(self, frame: Frame) -> InitJob:
         job = InitJob(frame)
         try:
@@ -82,11 +87,12 @@ class DepthInitializer(Initializer):
     (depth discontinuities above ``edge_m`` separate blobs: furniture well behind the person does
     not join, while a hand reaching towards the camera, 0.3 m in front of its own forearm, does).
 
-    The hand is an end of an arm: a blob point that sticks out of the torso, sideways by more
-    than ``lateral_m`` from the torso's vertical axis (below the chest) or forwards by more than ``forward_m``
-    from the torso's front; of those, on the ``hand`` side ("right", "left" or "any"), the one
-    nearest the robot (smallest robot-frame y). The result is the mean of the blob points within
-    ``tip_radius_m`` of it. With no torso in view it falls back to the point nearest the robot."""
+    The hand is an end of an arm: of the blob points that stick out of the torso, sideways by
+    more than ``lateral_m`` from the torso's vertical axis (below the chest) or forwards by more
+    than ``forward_m`` from the torso's front, those on the ``hand`` side ("right", "left" or
+    "any"), and of those the one farthest from that side's shoulder. The result is the mean of
+    the blob points within ``tip_radius_m`` of it. With no hand on that side it takes the sticking
+    out point nearest the robot (smallest robot-frame y), with no torso in view the blob's."""
 
     name = "depth"
 
@@ -132,9 +138,17 @@ class DepthInitializer(Initializer):
         n, labels, stats, _ = cv2.connectedComponentsWithStats((inside & ~jump).astype(np.uint8), connectivity=4)
         if n <= 1:
             raise InitError("no person in view: nothing inside the interaction volume")
-        best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        if stats[best, cv2.CC_STAT_AREA] * k * k < self.min_blob_px:
-            raise InitError(f"no person in view: largest blob has {stats[best, cv2.CC_STAT_AREA]} px")
+        areas = stats[1:, cv2.CC_STAT_AREA]
+        if areas.max() * k * k < self.min_blob_px:
+            raise InitError(f"no person in view: largest blob has {areas.max() * k * k} px")
+        # of the big blobs, the person is the tallest: a table top can have more pixels
+        height = robot[..., 2]
+        best, best_extent = 0, -1.0
+        for label in 1 + np.flatnonzero(areas * k * k >= self.min_blob_px):
+            zs = height[labels == label]
+            extent = float(zs.max() - zs.min())
+            if extent > best_extent:
+                best, best_extent = label, extent
         return labels == best, robot
 
     def body_position(self, frame: Frame) -> np.ndarray | None:
@@ -145,16 +159,28 @@ class DepthInitializer(Initializer):
         return self._chest(pts)
 
     def _chest(self, pts: np.ndarray) -> np.ndarray | None:
+        # medians: an arm reaching across the chest band is a minority of its points
         band = pts[_within(pts[:, 2], self.chest_band_m)]
         if len(band) < 10:
             return None
-        return np.array([np.median(band[:, 0]), np.percentile(band[:, 1], 10) + 0.1, np.median(band[:, 2])])
+        return np.array([np.median(band[:, 0]), np.median(band[:, 1]) + 0.1, np.median(band[:, 2])])
 
     def detect(self, frame: Frame) -> np.ndarray:
+        return self._tip(frame, strict=False)
+
+    def reanchor(self, frame: Frame) -> np.ndarray | None:
+        """Only a hand that sticks out of the torso on the tracked side: falling back to the other
+        hand or to the nearest point would swap a drifting track for a wrong one."""
+        try:
+            return self._tip(frame, strict=True)
+        except InitError:
+            return None
+
+    def _tip(self, frame: Frame, strict: bool) -> np.ndarray:
+        """The hand: see the class docstring. ``strict``: only a hand on the ``hand`` side."""
         mask, robot = self.person_mask(frame)
         pts = robot[mask]
         chest = self._chest(pts)
-        candidates = pts
         k = self.stride
         if chest is not None:
             front = chest[1] - 0.1
@@ -162,13 +188,29 @@ class DepthInitializer(Initializer):
             # beside the body only below the chest (shoulders stick out sideways too)
             below = pts[:, 2] < self.chest_band_m[0]
             sticks_out = ((np.abs(side) > self.lateral_m) & below) | (pts[:, 1] < front - self.forward_m)
-            preferred = {"right": side < 0, "left": side > 0, "any": np.ones(len(pts), bool)}[self.hand]
-            for pick in (sticks_out & preferred, sticks_out):
-                if pick.sum() * k * k >= 20:
-                    candidates = pts[pick]
-                    break
-        tip = candidates[int(np.argmin(candidates[:, 1]))]
-        near = candidates[np.sum((candidates - tip) ** 2, axis=1) < self.tip_radius_m**2]
+            if self.hand != "any":
+                on_side = sticks_out & ((side < 0) if self.hand == "right" else (side > 0))
+                if on_side.sum() * k * k >= 20:
+                    return self._arm_end(pts[on_side], chest)
+            if strict:
+                raise InitError(f"no hand sticks out of the torso on the {self.hand} side")
+            if sticks_out.sum() * k * k >= 20:
+                pts = pts[sticks_out]
+        elif strict:
+            raise InitError("the chest is not in view")
+        return self._around(pts, pts[int(np.argmin(pts[:, 1]))])
+
+    def _arm_end(self, arm: np.ndarray, chest: np.ndarray) -> np.ndarray:
+        """The end of the arm: its point farthest from the shoulder (a hanging hand is the arm's
+        lowest point, a reaching one its nearest to the robot). Depth behind the shoulder does
+        not count: that is where flying pixels are."""
+        sign = -1.0 if self.hand == "right" else 1.0
+        d = arm - (chest + np.array([sign * 0.18, -0.1, 0.2]))
+        d[:, 1] = np.minimum(d[:, 1], 0.0)
+        return self._around(arm, arm[int(np.argmax(np.sum(d**2, axis=1)))])
+
+    def _around(self, pts: np.ndarray, tip: np.ndarray) -> np.ndarray:
+        near = pts[np.sum((pts - tip) ** 2, axis=1) < self.tip_radius_m**2]
         return self.mount.to_camera(near.mean(axis=0))
 
 

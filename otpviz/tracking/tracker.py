@@ -130,14 +130,9 @@ class HandTracker:
         self._since_anchor += 1
         if self.reanchor_frames == 0 or self._since_anchor < self.reanchor_frames:
             return None
-        if isinstance(self.initializer, AsyncInitializer):
-            return None
         self._since_anchor = 0
-        try:
-            found = self.initializer.detect(frame)
-        except InitError:
-            return None
-        return found if np.linalg.norm(found - self._prev) > self.reanchor_m else None
+        found = self.initializer.reanchor(frame)
+        return found if found is not None and np.linalg.norm(found - self._prev) > self.reanchor_m else None
 
     def _check(self, frame: Frame) -> HandObservation | None:
         try:
