@@ -18,7 +18,7 @@ import numpy as np
 
 from otpviz.geometry import CameraMount
 from otpviz.tracking.hand import TrackerConfig, TrackingFailure, check_depth, locate_hand
-from otpviz.tracking.init import AsyncInitializer, DepthInitializer, InitError, Initializer, InitJob
+from otpviz.tracking.init import DepthInitializer, InitError, Initializer, InitJob
 from otpviz.types import Frame, HandObservation, TrackStatus
 
 log = logging.getLogger(__name__)
