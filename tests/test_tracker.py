@@ -132,10 +132,11 @@ def test_depth_initializer_finds_the_extremity_nearest_the_robot():
     assert np.linalg.norm(obs.position - hand) < 0.01
 
 
-def standing_person(mount, right_hand=None, left_hand=(0.25, 1.5, 0.8), y_m=1.5, table=False):
+def standing_person(mount, right_hand=None, left_hand=(0.25, 1.5, 0.8), y_m=1.5, table=None):
     """A 1.75 m person facing the robot, built in the robot frame (m): torso, head, legs, the
     right arm to ``right_hand`` (None: no right arm in view), the left arm to ``left_hand``;
-    optionally a table top nearer the camera, wider and with more pixels than the person."""
+    optionally a table top, "near" the camera (more pixels than the person) or "beside" the
+    person, touching their leg."""
     scene = Scene(wall_z_m=6.0)
 
     def capsule(a, b, r):
@@ -152,9 +153,12 @@ def standing_person(mount, right_hand=None, left_hand=(0.25, 1.5, 0.8), y_m=1.5,
             elbow = 0.5 * (shoulder + hand) + [side * 0.04, 0.03, 0.0]
             capsule(shoulder, elbow, 0.045)
             capsule(elbow, hand, 0.04)
-    if table:
+    if table == "near":
         for y in np.arange(0.8, 1.1, 0.05):
             capsule((-0.6, y, 0.7), (0.6, y, 0.7), 0.05)
+    elif table == "beside":  # touching the person's right leg
+        for y in np.arange(y_m - 0.25, y_m + 0.1, 0.05):
+            capsule((-0.9, y, 0.7), (-0.12, y, 0.7), 0.05)
     return scene
 
 
@@ -173,7 +177,17 @@ def test_depth_initializer_finds_a_hanging_hand_at_the_end_of_the_arm():
 def test_depth_initializer_takes_the_tallest_blob_not_the_biggest():
     mount = CameraMount()
     hand = np.array([-0.1, 1.0, 1.1])  # reaching towards the robot, above the table
-    frame = depth_frame(standing_person(mount, right_hand=hand, y_m=2.0, table=True).render(VGA), VGA, 0.0, 0)
+    frame = depth_frame(standing_person(mount, right_hand=hand, y_m=2.0, table="near").render(VGA), VGA, 0.0, 0)
+    found = mount.to_robot(DepthInitializer(mount).detect(frame))
+    assert np.linalg.norm(found - hand) < 0.06, found
+
+
+def test_depth_initializer_ignores_a_table_joined_to_the_person():
+    """A table touching the leg joins the person's blob and sticks out beside them, farther
+    from the shoulder than the hand: too big to be an arm."""
+    mount = CameraMount()
+    hand = np.array([-0.1, 1.0, 1.1])
+    frame = depth_frame(standing_person(mount, right_hand=hand, table="beside").render(VGA), VGA, 0.0, 0)
     found = mount.to_robot(DepthInitializer(mount).detect(frame))
     assert np.linalg.norm(found - hand) < 0.06, found
 
@@ -187,6 +201,17 @@ def test_reanchoring_never_swaps_to_the_other_hand():
     assert np.linalg.norm(mount.to_robot(init.detect(frame)) - [0.2, 1.0, 1.1]) < 0.06
     assert init.reanchor(frame) is None
     assert PixelInitializer(10, 10).reanchor(frame) is None
+
+
+def test_no_arm_sticking_out_is_no_hand_rather_than_a_guess():
+    """Both arms out of view (behind the back): the tracker says lost, it does not track
+    the head or a shoulder instead."""
+    mount = CameraMount()
+    frame = depth_frame(standing_person(mount, left_hand=None).render(VGA), VGA, 0.0, 0)
+    with pytest.raises(InitError, match="no hand in view"):
+        DepthInitializer(mount).detect(frame)
+    (obs,) = HandTracker(mount=mount).process(frame)
+    assert obs.status is TrackStatus.LOST and "no hand in view" in obs.reason
 
 
 def test_a_pixel_initializer_never_pulls_the_track_back_to_its_pixel():

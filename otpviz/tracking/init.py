@@ -108,6 +108,7 @@ class DepthInitializer(Initializer):
         chest_band_m: tuple[float, float] = (1.1, 1.45),
         hand: str = "right",
         stride: int = 2,
+        max_limb_m2: float = 0.06,
     ) -> None:
         if hand not in ("right", "left", "any"):
             raise ValueError(f"hand must be right, left or any, got {hand!r}")
@@ -117,11 +118,15 @@ class DepthInitializer(Initializer):
         self.min_blob_px = min_blob_px
         self.tip_radius_m = tip_radius_m
         self.lateral_m, self.forward_m, self.chest_band_m, self.hand = lateral_m, forward_m, chest_band_m, hand
+        #: a part sticking out of the torso larger than this (image area, m² at its depth) is
+        #: furniture joined to the person, not a forearm and hand (about 0.03 m²)
+        self.max_limb_m2 = max_limb_m2
         #: work on every stride-th pixel: a person is big (coarser strides pick worse tips)
         self.stride = stride
 
-    def person_mask(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-        """(mask of the person blob, robot-frame points (..., 3)), on every stride-th pixel."""
+    def person_mask(self, frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(mask of the person blob, robot-frame points (..., 3), depth (m)), on every stride-th
+        pixel."""
         k = self.stride
         z = depth_to_meters(frame.depth[::k, ::k], frame.depth_scale)
         rays = ray_table(frame.intrinsics)[::k, ::k]
@@ -149,14 +154,13 @@ class DepthInitializer(Initializer):
             extent = float(zs.max() - zs.min())
             if extent > best_extent:
                 best, best_extent = label, extent
-        return labels == best, robot
+        return labels == best, robot, z
 
     def body_position(self, frame: Frame) -> np.ndarray | None:
         """The person's chest (robot frame, m): blob points in the chest band, median x and z,
         front y + 0.1 m; None when the chest is out of view."""
-        mask, robot = self.person_mask(frame)
-        pts = robot[mask]
-        return self._chest(pts)
+        mask, robot, _ = self.person_mask(frame)
+        return self._chest(robot[mask])
 
     def _chest(self, pts: np.ndarray) -> np.ndarray | None:
         # medians: an arm reaching across the chest band is a minority of its points
@@ -178,33 +182,42 @@ class DepthInitializer(Initializer):
 
     def _tip(self, frame: Frame, strict: bool) -> np.ndarray:
         """The hand: see the class docstring. ``strict``: only a hand on the ``hand`` side."""
-        mask, robot = self.person_mask(frame)
+        mask, robot, z = self.person_mask(frame)
         pts = robot[mask]
         chest = self._chest(pts)
-        k = self.stride
-        if chest is not None:
-            front = chest[1] - 0.1
-            side = pts[:, 0] - chest[0]  # the human faces the robot: their right is robot -x
-            # beside the body only below the chest (shoulders stick out sideways too)
-            below = pts[:, 2] < self.chest_band_m[0]
-            sticks_out = ((np.abs(side) > self.lateral_m) & below) | (pts[:, 1] < front - self.forward_m)
-            if self.hand != "any":
-                on_side = sticks_out & ((side < 0) if self.hand == "right" else (side > 0))
-                if on_side.sum() * k * k >= 20:
-                    return self._arm_end(pts[on_side], chest)
+        if chest is None:
             if strict:
-                raise InitError(f"no hand sticks out of the torso on the {self.hand} side")
-            if sticks_out.sum() * k * k >= 20:
-                pts = pts[sticks_out]
-        elif strict:
-            raise InitError("the chest is not in view")
-        return self._around(pts, pts[int(np.argmin(pts[:, 1]))])
+                raise InitError("the chest is not in view")
+            return self._around(pts, pts[int(np.argmin(pts[:, 1]))])
+        x, y, h = robot[..., 0], robot[..., 1], robot[..., 2]
+        side = x - chest[0]  # the human faces the robot: their right is robot -x
+        # beside the body only below the chest (shoulders stick out sideways too)
+        sticks_out = mask & (((np.abs(side) > self.lateral_m) & (h < self.chest_band_m[0])) | (y < chest[1] - 0.1 - self.forward_m))
+        # an arm is small: a table or a chair joined to the person sticks out more than any arm
+        n, labels, _, _ = cv2.connectedComponentsWithStats(sticks_out.view(np.uint8), connectivity=8)
+        k, intr = self.stride, frame.intrinsics
+        area_m2 = np.bincount(labels.ravel(), weights=(z * z).ravel(), minlength=n) * (k * k / (intr.fx * intr.fy))
+        limbs = area_m2 <= self.max_limb_m2
+        limbs[0] = False  # the background label
+        sticks_out &= limbs[labels]
+        on_side = sticks_out & {"right": side < 0, "left": side > 0, "any": True}[self.hand]
+        if on_side.sum() * k * k >= 20:
+            return self._arm_end(robot[on_side], chest)
+        if strict:
+            raise InitError(f"no hand sticks out of the torso on the {self.hand} side")
+        if sticks_out.sum() * k * k < 20:
+            raise InitError("no hand in view: no arm sticks out of the person's torso")
+        arm = robot[sticks_out]
+        return self._around(arm, arm[int(np.argmin(arm[:, 1]))])
 
     def _arm_end(self, arm: np.ndarray, chest: np.ndarray) -> np.ndarray:
         """The end of the arm: its point farthest from the shoulder (a hanging hand is the arm's
         lowest point, a reaching one its nearest to the robot). Depth behind the shoulder does
         not count: that is where flying pixels are."""
-        sign = -1.0 if self.hand == "right" else 1.0
+        if self.hand == "any":
+            sign = 1.0 if np.median(arm[:, 0]) > chest[0] else -1.0
+        else:
+            sign = -1.0 if self.hand == "right" else 1.0
         d = arm - (chest + np.array([sign * 0.18, -0.1, 0.2]))
         d[:, 1] = np.minimum(d[:, 1], 0.0)
         return self._around(arm, arm[int(np.argmax(np.sum(d**2, axis=1)))])
