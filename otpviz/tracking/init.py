@@ -123,15 +123,14 @@ class DepthInitializer(Initializer):
         self.max_limb_m2 = max_limb_m2
         #: work on every stride-th pixel: a person is big (coarser strides pick worse tips)
         self.stride = stride
+        self._rays, self._rays_for = None, None
 
     def person_mask(self, frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(mask of the person blob, robot-frame points (..., 3), depth (m)), on every stride-th
         pixel."""
         k = self.stride
         z = depth_to_meters(frame.depth[::k, ::k], frame.depth_scale)
-        rays = ray_table(frame.intrinsics)[::k, ::k]
-        cam = np.concatenate([rays * z[..., None], z[..., None]], axis=-1)
-        robot = self.mount.to_robot(cam)
+        robot = self._robot_rays(frame.intrinsics) * z[..., None] + np.asarray(self.mount.position_m, np.float32)
         vol = self.volume
         inside = (z > 0) & _within(robot[..., 0], vol.x_m) & _within(robot[..., 1], vol.y_m) & _within(
             robot[..., 2], vol.z_m
@@ -155,6 +154,15 @@ class DepthInitializer(Initializer):
             if extent > best_extent:
                 best, best_extent = label, extent
         return labels == best, robot, z
+
+    def _robot_rays(self, intr) -> np.ndarray:
+        """(H/k, W/k, 3) robot-frame direction of each stride-th pixel's ray, scaled so that
+        depth z (m) along it is the robot-frame offset from the camera (one matmul per camera)."""
+        if self._rays_for != intr:
+            rays = ray_table(intr)[:: self.stride, :: self.stride]
+            cam = np.concatenate([rays, np.ones(rays.shape[:2] + (1,), np.float32)], axis=-1)
+            self._rays, self._rays_for = (cam @ self.mount.rotation.T).astype(np.float32), intr
+        return self._rays
 
     def body_position(self, frame: Frame) -> np.ndarray | None:
         """The person's chest (robot frame, m): blob points in the chest band, median x and z,
