@@ -329,6 +329,7 @@ def annotate_cmd(
     camera: Annotated[str, typer.Option(help="Camera position x,y,z in the robot frame (m).")] = "0,0,1.1",
     tilt: Annotated[float, typer.Option(help="Camera tilt down (degrees).")] = 10.0,
     scenario: Annotated[str, typer.Option(help="Free text: what happens in the recording.")] = "",
+    hand: Annotated[str, typer.Option(help="The hand that hands over: right, left or any.")] = "right",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing sidecar.")] = False,
 ) -> None:
     """Write the JSON sidecar (reference OTP, camera pose, human position) for a recording."""
@@ -346,7 +347,7 @@ def annotate_cmd(
         except ValueError as exc:
             raise UserError(str(exc)) from None
         path = write_annotation(recording, parse_vec3(otp, "--otp"), transfer_time, parse_vec3(human, "--human"),
-                                mount, scenario=scenario, force=force)
+                                mount, scenario=scenario, hand=hand, force=force)
         typer.echo(f"wrote {path}")
 
     _run(body)
@@ -472,6 +473,7 @@ def live_cmd(
     camera: Annotated[str, typer.Option(help="Camera position x,y,z in the robot frame (m).")] = "0,0,1.1",
     tilt: Annotated[float, typer.Option(help="Camera tilt down (degrees).")] = 10.0,
     init_pixel: Annotated[Optional[str], typer.Option("--init-pixel", help="Start tracking at depth pixel U,V.")] = None,
+    hand: Annotated[str, typer.Option(help="The hand that hands over: right, left or any.")] = "right",
     force: Annotated[bool, typer.Option("--force", help="Overwrite --save / --record files.")] = False,
 ) -> None:
     """View a live D435: tracker and predictors, in the Rerun viewer."""
@@ -481,7 +483,7 @@ def live_cmd(
         from otpviz.prediction.configs import resolve_configs
         from otpviz.session import Session, run
         from otpviz.sources.realsense import LiveConfig, LiveSource
-        from otpviz.tracking.init import PixelInitializer
+        from otpviz.tracking.init import DepthInitializer, PixelInitializer
         from otpviz.tracking.tracker import HandTracker
         from otpviz.viz.app import session_info
         from otpviz.viz.rerun_sink import RerunSink
@@ -493,7 +495,9 @@ def live_cmd(
             check_output(record, force)
         w, h = parse_resolution(resolution)
         mount = CameraMount(position_m=tuple(parse_vec3(camera, "--camera")), tilt_deg=tilt)
-        initializer = None
+        if hand not in ("right", "left", "any"):
+            raise UserError(f"--hand must be right, left or any, got {hand!r}")
+        initializer = DepthInitializer(mount, hand=hand)
         if init_pixel is not None:
             try:
                 u, v = (int(c) for c in init_pixel.split(","))

@@ -258,13 +258,16 @@ def test_annotations_round_trip_and_missing_keys(tmp_path):
     rec = tmp_path / "mine.db3"
     rec.write_bytes(b"x")
     mount = CameraMount(position_m=(0.0, 0.1, 1.25), tilt_deg=8.0)
-    write_annotation(rec, [0.1, 0.6, 1.0], 2.5, [0.0, 1.3, 1.3], mount, scenario="test")
+    write_annotation(rec, [0.1, 0.6, 1.0], 2.5, [0.0, 1.3, 1.3], mount, scenario="test", hand="left")
     ann = read_annotation(rec)
-    assert ann.mount == mount and ann.transfer_time == 2.5 and ann.scenario == "test"
+    assert ann.mount == mount and ann.transfer_time == 2.5 and ann.scenario == "test" and ann.hand == "left"
     np.testing.assert_allclose(ann.reference_otp, [0.1, 0.6, 1.0])
     with pytest.raises(DataError, match="--force"):
         write_annotation(rec, [0, 0, 0], 1.0, [0, 1, 1], mount)
     meta = json.loads((tmp_path / "mine.json").read_text())
+    (tmp_path / "mine.json").write_text(json.dumps(meta | {"hand": "both"}))
+    with pytest.raises(DataError, match="mine.json: hand must be right, left or any"):
+        read_annotation(rec)
     del meta["camera"]
     (tmp_path / "mine.json").write_text(json.dumps(meta))
     with pytest.raises(DataError, match="camera"):

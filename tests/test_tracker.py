@@ -201,6 +201,11 @@ def test_reanchoring_never_swaps_to_the_other_hand():
     assert np.linalg.norm(mount.to_robot(init.detect(frame)) - [0.2, 1.0, 1.1]) < 0.06
     assert init.reanchor(frame) is None
     assert PixelInitializer(10, 10).reanchor(frame) is None
+    # the other hand hanging at the side is not handing over: no hand, rather than the wrong one
+    hanging = depth_frame(standing_person(mount).render(VGA), VGA, 0.0, 0)
+    with pytest.raises(InitError, match="no hand in view"):
+        init.detect(hanging)
+    assert np.linalg.norm(mount.to_robot(DepthInitializer(mount, hand="left").detect(hanging)) - [0.25, 1.5, 0.8]) < 0.06
 
 
 def test_no_arm_sticking_out_is_no_hand_rather_than_a_guess():

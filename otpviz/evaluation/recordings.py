@@ -12,6 +12,7 @@ from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import EvalSink, Session, run
 from otpviz.sources.annotations import read_annotation
 from otpviz.sources.realsense import RECORDING_SUFFIXES, RecordingSource
+from otpviz.tracking.init import DepthInitializer
 from otpviz.tracking.tracker import HandTracker
 
 
@@ -44,6 +45,7 @@ def evaluate_recordings(
     names = [c.name for c in configs]
     scores = {n: [] for n in names}
     tracking = EvalSink(names)
+    per_recording = {}
     skipped = 0
     for path in recordings:
         ann = read_annotation(path)
@@ -52,16 +54,20 @@ def evaluate_recordings(
             continue
         sink = EvalSink(names)
         with RecordingSource(path) as source:
-            run(source, Session(HandTracker(mount=ann.mount), configs, ann), [sink])
+            tracker = HandTracker(initializer=DepthInitializer(ann.mount, hand=ann.hand), mount=ann.mount)
+            run(source, Session(tracker, configs, ann), [sink])
         for name, score in sink.scores(path.stem, ann.reference_otp, ann.transfer_time).items():
             scores[name].append(score)
         tracking.frames += sink.frames
         tracking.lost += sink.lost
         tracking.errors_m += sink.errors_m
         tracking.delays_ms += sink.delays_ms
+        per_recording[path.stem] = sink.tracking()
         if on_recording is not None:
             on_recording(path)
     # tracking figures need ground truth; sidecars of real recordings have none
-    return EvalResult(configs=names, scores=scores, n_skipped=skipped,
-                      tracking=tracking.tracking() if tracking.errors_m else None)
+    summary = None
+    if tracking.errors_m:
+        summary = tracking.tracking() | {"recordings": per_recording}
+    return EvalResult(configs=names, scores=scores, n_skipped=skipped, tracking=summary)
 

@@ -46,6 +46,14 @@ def format_table(result: EvalResult) -> str:
             f"{100 * tr['error_median_m']:.1f} cm, p95 {100 * tr['error_p95_m']:.1f} cm, "
             f"delay median {tr['delay_ms_median']:.2f} ms"
         )
+        per = {n: r for n, r in tr.get("recordings", {}).items() if r["error_median_m"] is not None}
+        if len(per) > 1:  # which recordings track badly, worst first
+            width = max(map(len, per))
+            for n, r in sorted(per.items(), key=lambda kv: -kv[1]["error_median_m"]):
+                lines.append(
+                    f"  {n:{width}}  error median {100 * r['error_median_m']:5.1f} cm, p95 "
+                    f"{100 * r['error_p95_m']:5.1f} cm, {r['lost_frames']}/{r['frames']} frames lost"
+                )
     return "\n".join(lines)
 
 

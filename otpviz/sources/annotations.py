@@ -3,8 +3,9 @@
 Keys shared with the dataset's sidecars: ``robot_position``, ``human_initial_position``,
 ``reference_otp``, ``transfer_time`` (robot frame, m, s; the recording's device clock). Own keys:
 ``camera`` (``position_m``, ``tilt_deg``, ``yaw_deg``: the depth camera's pose in the robot frame),
-``scenario`` (free text or an object) and, for synthetic recordings, ``hand_truth``
-(``[t, x, y, z]`` per frame, robot frame).
+``scenario`` (free text or an object), ``hand`` (``right``, the default, ``left`` or ``any``: the
+hand that hands over, which the depth initializer looks for) and, for synthetic recordings,
+``hand_truth`` (``[t, x, y, z]`` per frame, robot frame).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ class Annotation:
     transfer_time: float
     scenario: object = None
     hand_truth: np.ndarray | None = None  # (N, 4): t, x, y, z
+    hand: str = "right"  # the hand that hands over: right, left or any
     raw: dict = field(default_factory=dict)
 
     def truth_at(self, t: float, tol_s: float = 1e-3) -> np.ndarray | None:
@@ -67,6 +69,9 @@ def read_annotation(recording: Path) -> Annotation:
         truth = np.asarray(meta["hand_truth"], dtype=float)
         if truth.ndim != 2 or truth.shape[1] != 4 or not np.isfinite(truth).all():
             raise DataError(f"{path}: hand_truth must be rows of [t, x, y, z]")
+    hand = meta.get("hand", "right")
+    if hand not in ("right", "left", "any"):
+        raise DataError(f"{path}: hand must be right, left or any, got {hand!r}")
     return Annotation(
         path=path,
         mount=mount,
@@ -76,6 +81,7 @@ def read_annotation(recording: Path) -> Annotation:
         transfer_time=float(meta["transfer_time"]),
         scenario=meta.get("scenario"),
         hand_truth=truth,
+        hand=hand,
         raw=meta,
     )
 
@@ -88,10 +94,13 @@ def write_annotation(
     mount: CameraMount,
     robot_position=None,
     scenario: str = "",
+    hand: str = "right",
     force: bool = False,
 ) -> Path:
     """Write a sidecar for a user's own recording; refuses to overwrite without ``force``."""
     path = sidecar_path(recording)
+    if hand not in ("right", "left", "any"):
+        raise DataError(f"hand must be right, left or any, got {hand!r}")
     if path.exists() and not force:
         raise DataError(f"{path}: exists; pass --force to overwrite it")
     robot = list(mount.position_m) if robot_position is None else [float(c) for c in robot_position]
@@ -103,6 +112,7 @@ def write_annotation(
         "valid": True,
         "camera": {"position_m": list(mount.position_m), "tilt_deg": mount.tilt_deg, "yaw_deg": mount.yaw_deg},
         "scenario": scenario,
+        "hand": hand,
         "frame": {"name": "robot", "description": "z up, y from the robot towards the human, x = y cross z; m, s"},
     }
     path.write_text(json.dumps(meta, indent=1) + "\n")

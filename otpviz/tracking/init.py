@@ -200,7 +200,8 @@ class DepthInitializer(Initializer):
         x, y, h = robot[..., 0], robot[..., 1], robot[..., 2]
         side = x - chest[0]  # the human faces the robot: their right is robot -x
         # beside the body only below the chest (shoulders stick out sideways too)
-        sticks_out = mask & (((np.abs(side) > self.lateral_m) & (h < self.chest_band_m[0])) | (y < chest[1] - 0.1 - self.forward_m))
+        forward = y < chest[1] - 0.1 - self.forward_m
+        sticks_out = mask & (((np.abs(side) > self.lateral_m) & (h < self.chest_band_m[0])) | forward)
         # an arm is small: a table or a chair joined to the person sticks out more than any arm
         n, labels, _, _ = cv2.connectedComponentsWithStats(sticks_out.view(np.uint8), connectivity=8)
         k, intr = self.stride, frame.intrinsics
@@ -213,8 +214,10 @@ class DepthInitializer(Initializer):
             return self._arm_end(robot[on_side], chest)
         if strict:
             raise InitError(f"no hand sticks out of the torso on the {self.hand} side")
+        # the other hand only when it reaches out: one hanging at the side is not handing over
+        sticks_out &= forward
         if sticks_out.sum() * k * k < 20:
-            raise InitError("no hand in view: no arm sticks out of the person's torso")
+            raise InitError(f"no hand in view: no {self.hand} arm or reaching arm sticks out of the person's torso")
         arm = robot[sticks_out]
         return self._around(arm, arm[int(np.argmin(arm[:, 1]))])
 

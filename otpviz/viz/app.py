@@ -23,6 +23,7 @@ from otpviz.geometry import CameraMount
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import Session, run
 from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
+from otpviz.tracking.init import DepthInitializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.viz.blueprint import default_blueprint
 from otpviz.viz.rerun_sink import RerunSink
@@ -70,7 +71,8 @@ def process_recording(
 
     ann = optional_annotation(recording)
     names = [c.name for c in configs]
-    tracker = HandTracker(mount=ann.mount if ann else CameraMount())
+    mount = ann.mount if ann else CameraMount()
+    tracker = HandTracker(initializer=DepthInitializer(mount, hand=ann.hand if ann else "right"), mount=mount)
     session = Session(tracker, configs, ann)
     sink = RerunSink(rec, names, tracker.mount, session_info(recording.name, configs, ann))
     with RecordingSource(recording, realtime=realtime) as source:
