@@ -100,3 +100,65 @@ def test_at_least_as_good_as_the_paper_in_the_papers_setting():
             assert value <= paper[key] + 2e-3, key
         else:
             assert value >= paper[key] - 1e-9, key
+
+
+def walking_take(stop_at_s=1.9, fps=30.0):
+    """A person walking at 0.8 m/s towards and past the robot, reaching on the fly: the hand
+    rides with the chest, reaches in 0.5 s (minimum jerk) to a point 0.9 m from the robot and
+    stays there (the object is taken) while the body walks on."""
+    from otpviz.evaluation.datasets import Motion
+    from otpviz.prediction.minjerk import minjerk_position
+
+    t = np.arange(0.0, 2.6, 1.0 / fps)
+    robot = np.array([0.0, 0.0, 1.13])
+    chest = np.column_stack([np.full_like(t, 0.35), 2.8 - 0.8 * t, np.full_like(t, 1.25)])
+    hand = chest + [0.15, -0.15, -0.3]
+    otp = np.array([0.25, 0.85, 1.15])
+    start = stop_at_s - 0.5
+    k0 = int(np.searchsorted(t, start))
+    for k in range(k0, len(t)):
+        hand[k] = minjerk_position(min(t[k], stop_at_s), t[k0], stop_at_s, hand[k0], otp)
+    return Motion("walking", t, hand, robot, chest[0], otp, stop_at_s, chest=chest)
+
+
+def test_a_walking_take_ends_where_the_hand_stops():
+    m = walking_take()
+    steps = run(m)
+    ended = next(k for k, s in enumerate(steps) if s.phase is Phase.ENDED)
+    assert abs(m.t[ended] - m.transfer_time) <= 0.1  # within 3 frames of the stop
+    assert np.linalg.norm(steps[-1].integrated - m.reference_otp) < 0.03
+    # walking: the prediction is the prior until the end, the reach model is not mixed in
+    assert all(s.weight == 0.0 for s in steps if s.phase is not Phase.IDLE)
+
+
+def test_walking_prior_has_the_provenance_it_claims(dev_set):
+    """WALKING_WEIGHTS are what docs/fit_extended.py fits on dev motions 0-249."""
+    import sys
+    from pathlib import Path
+
+    from otpviz.evaluation.datasets import find_motion_files, load_motion
+    from otpviz.prediction.extended import WALKING_WEIGHTS
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs"))
+    from fit_extended import fit
+
+    motions = [load_motion(f) for f in find_motion_files([dev_set])]
+    dev = [m for m in motions if m.valid and int(m.name.rsplit("_", 1)[1]) < 250]
+    np.testing.assert_allclose(fit(dev, EXT), WALKING_WEIGHTS, atol=1e-4)
+
+
+def test_beats_the_paper_on_held_out_real_handovers(dev_set):
+    """Motions 250-299 were not used to fit anything: there ``extended`` must still be at least as
+    good as the paper's method on every box figure, and far better before the transfer."""
+    from otpviz.evaluation.datasets import find_motion_files, load_motion
+    from otpviz.evaluation.metrics import summarize
+
+    motions = [load_motion(f) for f in find_motion_files([dev_set])]
+    held = [m for m in motions if int(m.name.rsplit("_", 1)[1]) >= 250]
+    result = evaluate(held, resolve_configs(["extended", "paper"]))
+    ext, paper = (summarize(result.scores[c]) for c in ("extended", "paper"))
+    for axis in ("x", "y", "z", "all"):
+        assert ext["coarse_box"][axis] >= paper["coarse_box"][axis] - 1e-9
+    assert ext["end_10cm"] >= paper["end_10cm"] + 0.2
+    for lead in ("0.2", "0.5"):
+        assert ext["lead"][lead]["in_15cm"] >= paper["lead"][lead]["in_15cm"] + 0.2

@@ -3,22 +3,23 @@
 The paper's method models the hand alone, in the robot frame. Here the hand is modelled relative
 to the moving body (the human's chest):
 
-* **Before the reach** the OTP is a prior: for a standing person the paper's static OTP (half-way
-  between robot and chest); for a walking one, where the chest will be when it is
-  ``transfer_distance_m`` from the robot plus the reaching hand's usual offset from the chest at the
-  transfer (in a frame pointing from the chest to the robot), handing over to the hand's own
-  extrapolation as that moment comes.
-* **Reach onset** is detected on the hand's speed *relative to the chest* (walking does not trigger
-  it); t_0 and x_0 are taken back to where that relative motion began.
-* **During the reach** the paper's inverted minimum-jerk model runs on the chest-relative hand, with
-  the end time from the relative speed peak (Feature 3, on a speed profile that is bell-shaped), and
-  the chest extrapolated to that end time. The result blends from the prior to the model linearly.
+* **A walking person** (chest approaching the robot faster than ``min_approach_mps``): the OTP is
+  a linear function of where the chest is and goes and where the hand is (:func:`walking_features`,
+  ``walking_weights``). The minimum-jerk model is not used here: on these 0.5 s on-the-fly reaches
+  it was worse than the prior at every lead time, even with the true onset and end time. The
+  prediction ends when the hand, having closed in fast on the predicted point, slows down near it,
+  or stops approaching the robot; it is then the hand itself.
+* **A standing person** (the paper's setting): the paper's static OTP (half-way between robot and
+  chest) before the reach; reach onset detected on the hand's speed *relative to the chest*, t_0
+  and x_0 taken back to where that relative motion began; then the paper's inverted minimum-jerk
+  model on the chest-relative hand, with the end time from the relative speed peak (Feature 3),
+  blended in linearly.
 * Velocities are least-squares slopes and ignore samples that jump faster than a hand can move
   (tracking snaps of 0.25-0.57 m in 2-3 frames are in the data).
 
 Causal, no training at run time. The constants below were fitted on dev motions 0-249 of the
-dynamic-handover dataset (``../shared/datasets/dynamic-handover/dev``); 250-299 were held out.
-Robot frame, meters and seconds throughout.
+dynamic-handover dataset (``../shared/datasets/dynamic-handover/dev``; ``docs/fit_extended.py``
+refits them); 250-299 were held out. Robot frame, meters and seconds throughout.
 """
 
 from __future__ import annotations
@@ -34,15 +35,27 @@ from otpviz.prediction.otp import check_observation, least_squares_velocity
 from otpviz.types import Event, Phase, PredictionStep
 
 
+#: fitted by docs/fit_extended.py on dev motions 0-249; rows: the features of walking_features
+WALKING_WEIGHTS: tuple = (
+    (0.0780, 0.4600, 0.0572),
+    (0.1872, 0.1654, -0.0742),
+    (-0.1115, 0.4068, -0.0593),
+    (-0.0124, 0.0305, 0.0626),
+    (0.0923, -0.0534, 0.0010),
+    (-0.2769, 0.1831, -0.1046),
+    (0.2485, -0.1263, 0.0400),
+    (0.0287, -0.0837, 0.0647),
+    (-0.4102, 0.3582, 0.0528),
+)
+
+
 @dataclass(frozen=True)
 class ExtendedConfig:
     name: str = "extended"
     description: str = "body-relative reach model: walking-path prior, chest-relative minimum jerk, robust velocities"
-    #: chest distance (horizontal) from the robot at the transfer: dev 0-249 mean 1.37 m (sd 0.17)
-    transfer_distance_m: float = 1.37
-    #: the OTP relative to the chest at the transfer, in (towards the robot, left of that, up):
-    #: dev 0-249 mean (0.467, 0.015, -0.028) m, sd (0.077, 0.127, 0.061)
-    otp_offset_m: tuple[float, float, float] = (0.467, 0.015, -0.028)
+    #: OTP - robot = walking_features(...) @ walking_weights, (9, 3): least squares (ridge 10 on all
+    #: but the constant) over every frame of the last second before the transfer, dev 0-249
+    walking_weights: tuple = WALKING_WEIGHTS
     body_window: int = 30  # samples for the chest velocity (a second: steps sway the chest)
     hand_window: int = 5  # samples for the relative hand velocity
     onset_speed_mps: float = 0.4  # relative hand speed towards the robot that starts a reach ...
@@ -55,15 +68,28 @@ class ExtendedConfig:
     peak_drop_ratio: float = 0.85  # the peak is past when the speed drops below this share of its max
     max_hand_speed_mps: float = 6.0  # a sample implying more is a tracking snap, left out
     min_approach_mps: float = 0.2  # below this the person is treated as standing
-    max_extrapolation_s: float = 1.0  # the walking path is extrapolated at most this far ahead
-    hand_blend_s: float = 0.15  # the walking prior hands over to the hand's extrapolation this close to the transfer
     start_distance_m: float = 1.9  # predictions start when the chest is this close (or a reach starts)
+    # the end of a walking person's reach, all while the hand is within end_near_robot_m of the robot:
+    end_near_robot_m: float = 1.25
+    end_fast_mps: float = 0.8  # the hand closed in on the predicted point faster than this lately ...
+    end_closing_mps: float = 0.7  # ... and now slower, ...
+    end_near_prior_m: float = 0.35  # ... this close to it; or
+    end_leave_mps: float = 0.2  # it approaches the robot slower than this (it is on its way past)
 
     def __post_init__(self) -> None:
-        ok = (0.3 <= self.transfer_distance_m <= 5.0 and 2 <= self.hand_window <= 50 and 2 <= self.body_window <= 100
-              and 0.05 <= self.default_reach_s <= 5.0 and 0.0 < self.peak_drop_ratio < 1.0)
+        ok = (2 <= self.hand_window <= 50 and 2 <= self.body_window <= 100 and 0.05 <= self.default_reach_s <= 5.0
+              and 0.0 < self.peak_drop_ratio < 1.0 and np.shape(self.walking_weights) == (9, 3)
+              and np.isfinite(self.walking_weights).all() and 0.0 < self.end_near_robot_m <= 5.0
+              and 0.0 <= self.end_closing_mps < self.end_fast_mps <= 10.0 and 0.0 < self.end_near_prior_m <= 2.0)
         if not ok:
             raise ValueError(f"extended config {self.name!r}: absurd parameter value")
+
+
+def walking_features(robot: np.ndarray, chest: np.ndarray, v_chest: np.ndarray, hand: np.ndarray) -> np.ndarray:
+    """What the walking prior is a linear function of, robot frame (m, m/s): 1, chest - robot
+    (x, y, z), chest velocity (x, y), hand - robot (x, y, z)."""
+    c, h = chest - robot, hand - robot
+    return np.array([1.0, c[0], c[1], c[2], v_chest[0], v_chest[1], h[0], h[1], h[2]])
 
 
 class _Track:
@@ -102,6 +128,8 @@ class ExtendedPredictor:
         self.human = np.asarray(human_position, dtype=float)
         self.body = _Track(config.body_window, config.max_hand_speed_mps)
         self.rel = _Track(config.hand_window, config.max_hand_speed_mps)
+        self.hand = _Track(3, config.max_hand_speed_mps)  # a short window: the end is sudden
+        self.closing: deque = deque(maxlen=10)  # the hand's closing speed on the prediction, m/s
         self.rel_history: deque = deque(maxlen=60)  # (t, relative hand, relative speed)
         self.t_last = -math.inf
         self.t0: float | None = None
@@ -124,10 +152,12 @@ class ExtendedPredictor:
         if self.phase is Phase.ENDED:
             self.last = replace(self.last, t=t, events=())
             return self.last
+        self.hand.add(t, hand)
         self.body.add(t, chest)
         c = self.body.last
         v_c = self.body.velocity()
         v_c[2] = 0.0
+        walking = self._approach(c, v_c) >= cfg.min_approach_mps
         self.rel.add(t, hand - c)
         rel = self.rel.last
         v_rel = self.rel.velocity()
@@ -141,7 +171,9 @@ class ExtendedPredictor:
 
         u, _ = self._frame(c)
         toward = float(v_rel[:2] @ u)
-        if self.t0 is None:
+        if walking:  # the reach model is for standing people
+            self.t0, self.peak_done, self.onset_run = None, False, 0
+        elif self.t0 is None:
             ext = [float(h[1][:2] @ u) for h in self.rel_history]
             reaching = toward > cfg.onset_speed_mps and ext[-1] - min(ext[-15:]) > cfg.onset_extension_m
             self.onset_run = self.onset_run + 1 if (reaching and len(self.rel.samples) >= 3) else 0
@@ -157,9 +189,16 @@ class ExtendedPredictor:
                 self.tf = max(self.tf, t + 1.0 / 30)
                 events.append(Event.PEAK)
 
-        v_hand = v_rel + v_c
-        prior = self._prior(c, v_c, hand, v_hand)
-        if self.t0 is None:
+        if walking:
+            prior = self.robot + walking_features(self.robot, c, v_c, hand) @ np.asarray(cfg.walking_weights)
+        else:
+            prior = 0.5 * (self.robot + c)
+        if walking:
+            weight, dynamic, integrated = 0.0, None, prior
+            if self.started is not None and self._walking_end(hand, prior):
+                self.phase, integrated = Phase.ENDED, hand.copy()
+                events.append(Event.END_TIME)
+        elif self.t0 is None:
             weight, dynamic, integrated = 0.0, None, prior
         else:
             if not self.peak_done:  # no end before the speed peak says when the reach ends
@@ -198,23 +237,25 @@ class ExtendedPredictor:
         u = d / n if n > 1e-6 else np.array([0.0, -1.0])
         return u, np.array([-u[1], u[0]])
 
-    def _prior(self, c: np.ndarray, v_c: np.ndarray, hand: np.ndarray, v_hand: np.ndarray) -> np.ndarray:
-        """Standing: the paper's static OTP (half-way between robot and chest). Walking: where
-        the chest will be when it is ``transfer_distance_m`` from the robot, plus the usual hand
-        offset, moving over to the hand's own extrapolation as that moment comes."""
-        cfg = self.config
+    def _approach(self, c: np.ndarray, v_c: np.ndarray) -> float:
+        """How fast the chest approaches the robot (m/s, horizontal)."""
         rel = c[:2] - self.robot[:2]
-        dist = float(np.linalg.norm(rel))
-        approach = -float(v_c[:2] @ rel) / max(dist, 1e-6)
-        if approach < cfg.min_approach_mps:
-            return 0.5 * (self.robot + c)
-        tau = min(max(dist - cfg.transfer_distance_m, 0.0) / approach, cfg.max_extrapolation_s)
-        c_T = c + v_c * tau
-        u, p = self._frame(c_T)
-        off = cfg.otp_offset_m
-        body = np.array([*(c_T[:2] + off[0] * u + off[1] * p), c_T[2] + off[2]])
-        w = math.exp(-tau / cfg.hand_blend_s)
-        return (1 - w) * body + w * (hand + v_hand * tau)
+        return -float(v_c[:2] @ rel) / max(float(np.linalg.norm(rel)), 1e-6)
+
+    def _walking_end(self, hand: np.ndarray, prediction: np.ndarray) -> bool:
+        """The transfer is now: the hand closed in fast on the predicted point and slows down
+        near it, or it no longer approaches the robot. Only near the robot."""
+        cfg = self.config
+        v = self.hand.velocity()
+        to_otp = prediction - hand
+        dist = float(np.linalg.norm(to_otp))
+        self.closing.append(float(v @ to_otp) / max(dist, 1e-6))
+        to_robot = self.robot[:2] - hand[:2]
+        near = float(np.linalg.norm(to_robot))
+        if near > cfg.end_near_robot_m or len(self.hand.samples) < 3:
+            return False
+        stopped = self.closing[-1] < cfg.end_closing_mps and max(self.closing) > cfg.end_fast_mps and dist < cfg.end_near_prior_m
+        return stopped or float(v[:2] @ to_robot) / near < cfg.end_leave_mps
 
     def _start_reach(self, t: float, u: np.ndarray) -> None:
         """t_0 and x_0 go back to the last sample, within ``onset_lookback_s``, where the hand was
