@@ -37,15 +37,20 @@ from otpviz.types import Event, Phase, PredictionStep
 
 #: fitted by docs/fit_extended.py on dev motions 0-249; rows: the features of walking_features
 WALKING_WEIGHTS: tuple = (
-    (0.0780, 0.4600, 0.0572),
-    (0.1872, 0.1654, -0.0742),
-    (-0.1115, 0.4068, -0.0593),
-    (-0.0124, 0.0305, 0.0626),
-    (0.0923, -0.0534, 0.0010),
-    (-0.2769, 0.1831, -0.1046),
-    (0.2485, -0.1263, 0.0400),
-    (0.0287, -0.0837, 0.0647),
-    (-0.4102, 0.3582, 0.0528),
+    (0.1162, 0.4423, 0.0674),
+    (0.1754, 0.0941, -0.0569),
+    (0.0695, 0.1435, 0.0123),
+    (-0.0350, 0.0520, 0.0613),
+    (0.1011, -0.0700, 0.0068),
+    (-0.2563, 0.1550, -0.0949),
+    (0.2516, -0.1043, 0.0361),
+    (-0.1445, 0.1604, -0.0081),
+    (-0.3025, 0.2824, 0.0404),
+    (-0.0886, -0.0132, -0.0394),
+    (-0.2553, 0.1014, -0.0037),
+    (0.3019, -0.0328, 0.0172),
+    (-0.0539, 0.2837, -0.0422),
+    (-0.1910, 0.1487, 0.0912),
 )
 
 
@@ -53,7 +58,7 @@ WALKING_WEIGHTS: tuple = (
 class ExtendedConfig:
     name: str = "extended"
     description: str = "body-relative reach model: walking-path prior, chest-relative minimum jerk, robust velocities"
-    #: OTP - robot = walking_features(...) @ walking_weights, (9, 3): least squares (ridge 10 on all
+    #: OTP - robot = walking_features(...) @ walking_weights, (14, 3): least squares (ridge 10 on all
     #: but the constant) over every frame of the last second before the transfer, dev 0-249
     walking_weights: tuple = WALKING_WEIGHTS
     body_window: int = 30  # samples for the chest velocity (a second: steps sway the chest)
@@ -70,15 +75,15 @@ class ExtendedConfig:
     min_approach_mps: float = 0.2  # below this the person is treated as standing
     start_distance_m: float = 1.9  # predictions start when the chest is this close (or a reach starts)
     # the end of a walking person's reach, all while the hand is within end_near_robot_m of the robot:
-    end_near_robot_m: float = 1.25
+    end_near_robot_m: float = 1.1
     end_fast_mps: float = 0.8  # the hand closed in on the predicted point faster than this lately ...
     end_closing_mps: float = 0.7  # ... and now slower, ...
     end_near_prior_m: float = 0.35  # ... this close to it; or
-    end_leave_mps: float = 0.2  # it approaches the robot slower than this (it is on its way past)
+    end_leave_mps: float = 0.4  # it approaches the robot slower than this (it is on its way past)
 
     def __post_init__(self) -> None:
         ok = (2 <= self.hand_window <= 50 and 2 <= self.body_window <= 100 and 0.05 <= self.default_reach_s <= 5.0
-              and 0.0 < self.peak_drop_ratio < 1.0 and np.shape(self.walking_weights) == (9, 3)
+              and 0.0 < self.peak_drop_ratio < 1.0 and np.shape(self.walking_weights) == (14, 3)
               and np.isfinite(self.walking_weights).all() and 0.0 < self.end_near_robot_m <= 5.0
               and 0.0 <= self.end_closing_mps < self.end_fast_mps <= 10.0 and 0.0 < self.end_near_prior_m <= 2.0)
         if not ok:
@@ -87,9 +92,13 @@ class ExtendedConfig:
 
 def walking_features(robot: np.ndarray, chest: np.ndarray, v_chest: np.ndarray, hand: np.ndarray) -> np.ndarray:
     """What the walking prior is a linear function of, robot frame (m, m/s): 1, chest - robot
-    (x, y, z), chest velocity (x, y), hand - robot (x, y, z)."""
+    (x, y, z), chest velocity (x, y), hand - robot (x, y, z), and with the arm's extension
+    towards the robot e (m, horizontal, hand - chest): e, e², e·(hand - robot). The extension
+    says how far the reach has got, so the weight of the hand grows as it nears its goal."""
     c, h = chest - robot, hand - robot
-    return np.array([1.0, c[0], c[1], c[2], v_chest[0], v_chest[1], h[0], h[1], h[2]])
+    dist = max(float(np.hypot(c[0], c[1])), 1e-6)
+    e = -float((h[0] - c[0]) * c[0] + (h[1] - c[1]) * c[1]) / dist
+    return np.array([1.0, c[0], c[1], c[2], v_chest[0], v_chest[1], h[0], h[1], h[2], e, e * e, e * h[0], e * h[1], e * h[2]])
 
 
 class _Track:
