@@ -57,8 +57,11 @@ def main(folder: Path) -> None:
         weights = fit([m for i, m in enumerate(dev) if i % 5 != fold], cfg)
         scores += evaluate(test, [replace(cfg, walking_weights=tuple(map(tuple, weights)))]).scores["extended"]
     s = summarize(scores)
-    print(f"5-fold CV on {len(dev)} motions: end 10 cm {s['end_10cm']:.0%}, lead 0.2 s {s['lead']['0.2']['in_10cm']:.0%}"
-          f" / {s['lead']['0.2']['in_15cm']:.0%}, lead 0.5 s {s['lead']['0.5']['in_10cm']:.0%} / {s['lead']['0.5']['in_15cm']:.0%}")
+    box, lead = s["coarse_box"], s["lead"]
+    print(f"5-fold CV on {len(dev)} motions: coarse box x/y/z/all {box['x']:.0%} {box['y']:.0%} {box['z']:.0%} "
+          f"{box['all']:.0%}; end 10/15 cm {s['end_10cm']:.0%} {s['end_15cm']:.0%}; convergence into 15 cm "
+          f"(median) {s['convergence_15cm_median']:.0%}; lead 0.2 s {lead['0.2']['in_10cm']:.0%} "
+          f"{lead['0.2']['in_15cm']:.0%}; lead 0.5 s {lead['0.5']['in_10cm']:.0%} {lead['0.5']['in_15cm']:.0%}")
     weights = fit(dev, cfg)
     print("WALKING_WEIGHTS: tuple = (")
     for row in weights:
