@@ -57,7 +57,7 @@ WALKING_WEIGHTS: tuple = (
 @dataclass(frozen=True)
 class ExtendedConfig:
     name: str = "extended"
-    description: str = "body-relative reach model: walking-path prior, chest-relative minimum jerk, robust velocities"
+    description: str = "walking: a linear prior fitted on real handovers, ended where the hand stops; standing: chest-relative minimum jerk"
     #: OTP - robot = walking_features(...) @ walking_weights, (14, 3): least squares (ridge 10 on all
     #: but the constant) over every frame of the last second before the transfer, dev 0-249
     walking_weights: tuple = WALKING_WEIGHTS
@@ -200,32 +200,31 @@ class ExtendedPredictor:
 
         if walking:
             prior = self.robot + walking_features(self.robot, c, v_c, hand) @ np.asarray(cfg.walking_weights)
-        else:
-            prior = 0.5 * (self.robot + c)
-        if walking:
             weight, dynamic, integrated = 0.0, None, prior
             if self.started is not None and self._walking_end(hand, prior):
                 self.phase, integrated = Phase.ENDED, hand.copy()
                 events.append(Event.END_TIME)
-        elif self.t0 is None:
-            weight, dynamic, integrated = 0.0, None, prior
         else:
-            if not self.peak_done:  # no end before the speed peak says when the reach ends
-                self.tf = max(self.tf, t + 1.0 / 30)
-            s = min((t - self.t0) / (self.tf - self.t0), 1.0)
-            prog = minjerk_progress(s)
-            rel_f = self.x0_rel + (rel - self.x0_rel) / max(prog, 1e-3)
-            # the chest where it will be at t_f
-            c_f = c + v_c * max(self.tf - t, 0.0)
-            dynamic = c_f + rel_f
-            weight = s if self.peak_done else min(s, cfg.weight_before_peak)
-            if prog < 0.02:
-                weight = 0.0
-            integrated = weight * dynamic + (1 - weight) * prior
-            if t >= self.tf:
-                self.phase = Phase.ENDED
-                integrated = dynamic
-                events.append(Event.END_TIME)
+            prior = 0.5 * (self.robot + c)
+            if self.t0 is None:
+                weight, dynamic, integrated = 0.0, None, prior
+            else:
+                if not self.peak_done:  # no end before the speed peak says when the reach ends
+                    self.tf = max(self.tf, t + 1.0 / 30)
+                s = min((t - self.t0) / (self.tf - self.t0), 1.0)
+                prog = minjerk_progress(s)
+                rel_f = self.x0_rel + (rel - self.x0_rel) / max(prog, 1e-3)
+                # the chest where it will be at t_f
+                c_f = c + v_c * max(self.tf - t, 0.0)
+                dynamic = c_f + rel_f
+                weight = s if self.peak_done else min(s, cfg.weight_before_peak)
+                if prog < 0.02:
+                    weight = 0.0
+                integrated = weight * dynamic + (1 - weight) * prior
+                if t >= self.tf:
+                    self.phase = Phase.ENDED
+                    integrated = dynamic
+                    events.append(Event.END_TIME)
         if self.phase is not Phase.ENDED:
             self.phase = Phase.BLENDING if self.t0 is not None else Phase.FIXATION
         if self.started is None:

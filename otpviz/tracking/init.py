@@ -83,16 +83,18 @@ class InteractionVolume:
 
 
 class DepthInitializer(Initializer):
-    """The person is the largest connected foreground blob inside the interaction volume
-    (depth discontinuities above ``edge_m`` separate blobs: furniture well behind the person does
-    not join, while a hand reaching towards the camera, 0.3 m in front of its own forearm, does).
+    """The person is the tallest of the big connected blobs inside the interaction volume (depth
+    discontinuities above ``edge_m`` separate blobs: furniture well behind the person does not
+    join, while a hand reaching towards the camera, 0.3 m in front of its own forearm, does).
 
     The hand is an end of an arm: of the blob points that stick out of the torso, sideways by
     more than ``lateral_m`` from the torso's vertical axis (below the chest) or forwards by more
     than ``forward_m`` from the torso's front, those on the ``hand`` side ("right", "left" or
     "any"), and of those the one farthest from that side's shoulder. The result is the mean of
-    the blob points within ``tip_radius_m`` of it. With no hand on that side it takes the sticking
-    out point nearest the robot (smallest robot-frame y), with no torso in view the blob's."""
+    the blob points within ``tip_radius_m`` of it. Parts sticking out that are bigger than
+    ``max_limb_m2`` are furniture, not arms. With no hand on that side it takes the other hand if it
+    reaches forwards (its point nearest the robot); otherwise there is no hand in view. With no
+    chest in view it takes the blob's point nearest the robot."""
 
     name = "depth"
 
@@ -199,8 +201,8 @@ class DepthInitializer(Initializer):
             return self._around(pts, pts[int(np.argmin(pts[:, 1]))])
         x, y, h = robot[..., 0], robot[..., 1], robot[..., 2]
         side = x - chest[0]  # the human faces the robot: their right is robot -x
-        # beside the body only below the chest (shoulders stick out sideways too)
         forward = y < chest[1] - 0.1 - self.forward_m
+        # beside the body only below the chest (shoulders stick out sideways too)
         sticks_out = mask & (((np.abs(side) > self.lateral_m) & (h < self.chest_band_m[0])) | forward)
         # an arm is small: a table or a chair joined to the person sticks out more than any arm
         n, labels, _, _ = cv2.connectedComponentsWithStats(sticks_out.view(np.uint8), connectivity=8)
