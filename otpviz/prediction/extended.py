@@ -73,7 +73,7 @@ class ExtendedConfig:
     peak_drop_ratio: float = 0.85  # the peak is past when the speed drops below this share of its max
     max_hand_speed_mps: float = 6.0  # a sample implying more is a tracking snap, left out
     min_approach_mps: float = 0.2  # below this the person is treated as standing
-    start_distance_m: float = 1.9  # predictions start when the chest is this close (or a reach starts)
+    start_distance_m: float = 2.0  # predictions start when the chest is this close (or a reach starts)
     # the end of a walking person's reach, all while the hand is within end_near_robot_m of the robot:
     end_near_robot_m: float = 1.1
     end_fast_mps: float = 0.8  # the hand closed in on the predicted point faster than this lately ...
