@@ -485,6 +485,7 @@ def live_cmd(
         from otpviz.sources.realsense import LiveConfig, LiveSource
         from otpviz.tracking.init import DepthInitializer, PixelInitializer
         from otpviz.tracking.tracker import HandTracker
+        from otpviz.types import HANDS
         from otpviz.viz.app import session_info
         from otpviz.viz.rerun_sink import RerunSink
 
@@ -495,7 +496,7 @@ def live_cmd(
             check_output(record, force)
         w, h = parse_resolution(resolution)
         mount = CameraMount(position_m=tuple(parse_vec3(camera, "--camera")), tilt_deg=tilt)
-        if hand not in ("right", "left", "any"):
+        if hand not in HANDS:
             raise UserError(f"--hand must be right, left or any, got {hand!r}")
         initializer = DepthInitializer(mount, hand=hand)
         if init_pixel is not None:

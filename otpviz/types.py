@@ -15,6 +15,9 @@ import numpy as np
 if TYPE_CHECKING:
     from otpviz.geometry import Intrinsics
 
+#: which hand hands over (the depth initializer looks for it): a sidecar's ``hand``, ``--hand``
+HANDS = ("right", "left", "any")
+
 
 class Phase(str, Enum):
     """Where a predictor is in one reach."""

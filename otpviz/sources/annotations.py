@@ -18,6 +18,7 @@ import numpy as np
 
 from otpviz.evaluation.datasets import DataError, read_sidecar
 from otpviz.geometry import CameraMount
+from otpviz.types import HANDS
 
 CAMERA_KEYS = ("position_m", "tilt_deg")
 
@@ -70,7 +71,7 @@ def read_annotation(recording: Path) -> Annotation:
         if truth.ndim != 2 or truth.shape[1] != 4 or not np.isfinite(truth).all():
             raise DataError(f"{path}: hand_truth must be rows of [t, x, y, z]")
     hand = meta.get("hand", "right")
-    if hand not in ("right", "left", "any"):
+    if hand not in HANDS:
         raise DataError(f"{path}: hand must be right, left or any, got {hand!r}")
     return Annotation(
         path=path,
@@ -99,7 +100,7 @@ def write_annotation(
 ) -> Path:
     """Write a sidecar for a user's own recording; refuses to overwrite without ``force``."""
     path = sidecar_path(recording)
-    if hand not in ("right", "left", "any"):
+    if hand not in HANDS:
         raise DataError(f"hand must be right, left or any, got {hand!r}")
     if path.exists() and not force:
         raise DataError(f"{path}: exists; pass --force to overwrite it")

@@ -16,7 +16,7 @@ import numpy as np
 
 from otpviz.geometry import CameraMount, deproject_pixel, ray_table
 from otpviz.tracking.hand import depth_to_meters
-from otpviz.types import Frame
+from otpviz.types import HANDS, Frame
 
 
 class InitError(Exception):
@@ -112,7 +112,7 @@ class DepthInitializer(Initializer):
         stride: int = 2,
         max_limb_m2: float = 0.06,
     ) -> None:
-        if hand not in ("right", "left", "any"):
+        if hand not in HANDS:
             raise ValueError(f"hand must be right, left or any, got {hand!r}")
         self.mount = mount or CameraMount()
         self.volume = volume
