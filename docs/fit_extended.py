@@ -26,7 +26,7 @@ RIDGE = 10.0
 
 
 def features(motion, cfg: ExtendedConfig) -> np.ndarray:
-    body = _Track(cfg.body_window, cfg.max_hand_speed_mps)
+    body = _Track(cfg.body_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
     rows = []
     for k, t in enumerate(motion.t):
         body.add(float(t), motion.chest[k])

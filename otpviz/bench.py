@@ -12,14 +12,14 @@ from otpviz.evaluation.runner import evaluate
 from otpviz.evaluation.synthetic import static_handover_set
 from otpviz.prediction.configs import CONFIGS, make_predictor, resolve_configs
 
-DEFAULT_DATASET = Path("../shared/datasets/dynamic-handover/dev")
+from otpviz import BUNDLED_RECORDING, DEV_SET
 
 
 def bench_motions(dataset: Path | None) -> tuple[list[Motion], str]:
     """The dev motions if the dataset is there, else 300 synthetic static handovers."""
     if dataset is not None and dataset.is_dir():
         return [load_motion(f) for f in find_motion_files([dataset])], str(dataset)
-    return static_handover_set(300, seed=0), "300 synthetic static handovers (dataset not found)"
+    return static_handover_set(300, seed=0), "300 synthetic static handovers"
 
 
 def predictor_update_ms(motions: list[Motion], config_name: str = "paper") -> dict[str, float]:
@@ -131,8 +131,10 @@ def export_figures(recording: Path, workdir: Path) -> dict[str, float]:
     return {"export_x_realtime": frames / 30.0 / elapsed, "export_rrd_mb": out_path.stat().st_size / 1e6}
 
 
-def run(dataset: Path | None = DEFAULT_DATASET, echo=print) -> dict[str, float]:
+def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, float]:
     motions, label = bench_motions(dataset)
+    if dataset is None or not dataset.is_dir():
+        warn(f"otpviz: warning: no dataset at {dataset}; the predictor figures use {label}")
     echo(f"predictor benchmarks on {label}: {len(motions)} motions, {sum(len(m.t) for m in motions)} frames")
     out: dict[str, float] = {}
     out.update(predictor_update_ms(motions))
@@ -163,9 +165,8 @@ def run(dataset: Path | None = DEFAULT_DATASET, echo=print) -> dict[str, float]:
              f"{out['synth_write_fps_424x240']:.0f} fps   (target > 30 fps)")
         for res in ("424x240", "640x480"):
             echo(f"  playback {res}: {out[f'playback_fps_{res}']:.0f} frames/s, {out[f'recording_mb_per_s_{res}']:.1f} MB per second recorded")
-        bundled = Path(__file__).resolve().parent.parent / "recordings" / "standing_handover.db3"
-        if bundled.exists():
-            out.update(export_figures(bundled, Path(tmp)))
+        if BUNDLED_RECORDING.exists():
+            out.update(export_figures(BUNDLED_RECORDING, Path(tmp)))
             echo(f"  export of the bundled recording (paper config): {out['export_x_realtime']:.1f}x real time, "
                  f"{out['export_rrd_mb']:.1f} MB .rrd   (target >= 4x, <= 30 MB)")
     return out

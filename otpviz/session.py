@@ -1,21 +1,23 @@
 """One source -> the hand tracker -> every selected predictor (fed the same observations) ->
 sinks. Live viewing, replay, export and end-to-end eval are this session with different
-sources and sinks; data flows one way and the engine never imports a sink.
+sources and sinks, all built by :func:`build_session`. Data flows one way: the engine never
+imports a sink, and sinks live in ``evaluation/`` and ``viz/``.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from otpviz.evaluation.metrics import Trace, score_motion
+from otpviz.geometry import CameraMount
 from otpviz.prediction.configs import make_predictor
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.sources.annotations import Annotation
+from otpviz.tracking.init import DepthInitializer, Initializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.types import Frame, HandObservation, Phase, PredictionStep, TrackStatus
 
@@ -91,44 +93,22 @@ class Session:
         return sf
 
 
-@dataclass
-class EvalSink:
-    """Collects per-configuration traces and tracking errors for the protocol's figures."""
-
-    configs: list[str]
-    steps: dict[str, list[PredictionStep]] = field(default_factory=dict)
-    errors_m: list[float] = field(default_factory=list)
-    delays_ms: list[float] = field(default_factory=list)
-    frames: int = 0
-    lost: int = 0
-
-    def on_frame(self, sf: SessionFrame) -> None:
-        self.frames += 1
-        obs = sf.observation
-        if obs.status is TrackStatus.LOST:
-            self.lost += 1
-        else:
-            self.delays_ms.append(obs.delay_ms)
-            if sf.truth is not None and obs.position_robot is not None:
-                self.errors_m.append(float(np.linalg.norm(obs.position_robot - sf.truth)))
-        for name in self.configs:
-            self.steps.setdefault(name, []).append(sf.steps[name])
-
-    def close(self) -> None:
-        pass
-
-    def scores(self, name: str, reference_otp: np.ndarray, transfer_time: float):
-        return {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time) for c in self.configs}
-
-    def tracking(self) -> dict:
-        e = np.array(self.errors_m)
-        return {
-            "frames": self.frames,
-            "lost_frames": self.lost,
-            "error_median_m": float(np.median(e)) if len(e) else None,
-            "error_p95_m": float(np.percentile(e, 95)) if len(e) else None,
-            "delay_ms_median": float(np.median(self.delays_ms)) if self.delays_ms else None,
-        }
+def build_session(
+    configs: list,
+    annotation: Annotation | None = None,
+    mount: CameraMount | None = None,
+    initializer: Initializer | None = None,
+    hand: str = "right",
+) -> Session:
+    """The one pipeline builder: depth initializer -> hand tracker -> every configuration's
+    predictor. With an annotation the camera mount and the hand side come from it; without one
+    (a live camera, a recording with no sidecar) from ``mount`` (default: a D435 in the chest)
+    and ``hand``. ``initializer`` replaces the depth initializer (``--init-pixel``)."""
+    if annotation is not None:
+        mount, hand = annotation.mount, annotation.hand
+    mount = mount or CameraMount()
+    tracker = HandTracker(initializer=initializer or DepthInitializer(mount, hand=hand), mount=mount)
+    return Session(tracker, configs, annotation)
 
 
 def run(source: Iterable[Frame], session: Session, sinks: list, on_progress=None) -> int:

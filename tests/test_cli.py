@@ -1,29 +1,12 @@
 """The command line as a user runs it: real processes, real files, one-line errors."""
-
 import json
-import subprocess
-import sys
 
 import pytest
 
 from otpviz.evaluation.datasets import save_motion
 from otpviz.evaluation.synthetic import static_handover_set
 
-
-def otpviz(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "otpviz", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300
-    )
-
-
-def assert_one_line_error(proc, *fragments):
-    assert proc.returncode != 0
-    err = proc.stderr.strip()
-    assert "Traceback" not in proc.stderr
-    assert len(err.splitlines()) == 1, err
-    assert err.startswith("otpviz: error:")
-    for f in fragments:
-        assert f in err, err
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture()
@@ -34,7 +17,7 @@ def motions(tmp_path):
     return folder
 
 
-def test_list_configs():
+def test_list_configs(otpviz):
     proc = otpviz("eval", "--list-configs")
     assert proc.returncode == 0
     lines = proc.stdout.strip().splitlines()
@@ -43,7 +26,7 @@ def test_list_configs():
     assert all(len(line.split(None, 1)) == 2 for line in lines)
 
 
-def test_eval_writes_json_and_csv_and_refuses_to_overwrite(motions, tmp_path):
+def test_eval_writes_json_and_csv_and_refuses_to_overwrite(motions, tmp_path, otpviz, one_line_error):
     out_json, out_csv = tmp_path / "r.json", tmp_path / "r.csv"
     proc = otpviz("eval", motions, "--config", "all", "--json", out_json, "--csv", out_csv)
     assert proc.returncode == 0, proc.stderr
@@ -54,43 +37,43 @@ def test_eval_writes_json_and_csv_and_refuses_to_overwrite(motions, tmp_path):
     assert len(rows) == 1 + 3 * 9
     before = out_json.read_text()
     proc = otpviz("eval", motions, "--json", out_json)
-    assert_one_line_error(proc, str(out_json), "--force")
+    one_line_error(proc, str(out_json), "--force")
     assert out_json.read_text() == before
     assert otpviz("eval", motions, "--json", out_json, "--force").returncode == 0
     assert json.loads(out_json.read_text())["configs"].keys() == {"paper"}
 
 
-def test_eval_single_motion(motions):
+def test_eval_single_motion(motions, otpviz):
     proc = otpviz("eval", motions / "static_0.csv", "-c", "paper", "-c", "fix")
     assert proc.returncode == 0, proc.stderr
     assert "1 motions" in proc.stdout
 
 
-def test_bad_inputs_are_one_line_errors(motions, tmp_path):
-    assert_one_line_error(otpviz("eval", tmp_path / "nope.csv"), "nope.csv", "no such file")
-    assert_one_line_error(otpviz("eval", motions, "--config", "bogus"), "unknown config", "bogus")
+def test_bad_inputs_are_one_line_errors(motions, tmp_path, otpviz, one_line_error):
+    one_line_error(otpviz("eval", tmp_path / "nope.csv"), "nope.csv", "no such file")
+    one_line_error(otpviz("eval", motions, "--config", "bogus"), "unknown config", "bogus")
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert_one_line_error(otpviz("eval", empty), "empty", "no motions")
+    one_line_error(otpviz("eval", empty), "empty", "no motions")
     bad = motions / "static_1.csv"
     bad.write_text("a,b,c,d\n0,0,0,0\n")
-    assert_one_line_error(otpviz("eval", bad), "static_1.csv", "bad header")
+    one_line_error(otpviz("eval", bad), "static_1.csv", "bad header")
     bad.write_text("t,x,y,z\n0,0,0,0\n0.033,nan,1,1\n")
-    assert_one_line_error(otpviz("eval", bad), "static_1.csv", "NaN")
+    one_line_error(otpviz("eval", bad), "static_1.csv", "NaN")
     side = motions / "static_2.json"
     meta = json.loads(side.read_text())
     del meta["reference_otp"]
     side.write_text(json.dumps(meta))
-    assert_one_line_error(otpviz("eval", motions / "static_2.csv"), "static_2.json", "reference_otp")
-    assert_one_line_error(otpviz("eval", motions, "--json", tmp_path / "no" / "dir" / "x.json"), "does not exist")
+    one_line_error(otpviz("eval", motions / "static_2.csv"), "static_2.json", "reference_otp")
+    one_line_error(otpviz("eval", motions, "--json", tmp_path / "no" / "dir" / "x.json"), "does not exist")
 
 
-def test_synth_motions_refuses_to_overwrite(tmp_path):
+def test_synth_motions_refuses_to_overwrite(tmp_path, otpviz, one_line_error):
     out = tmp_path / "synth"
     assert otpviz("synth-motions", "-o", out, "-n", "2").returncode == 0
     first = (out / "static_0.csv").read_text()
-    assert_one_line_error(otpviz("synth-motions", "-o", out, "-n", "2", "--seed", "9"), "static_0.csv", "--force")
+    one_line_error(otpviz("synth-motions", "-o", out, "-n", "2", "--seed", "9"), "static_0.csv", "--force")
     assert (out / "static_0.csv").read_text() == first
     assert otpviz("synth-motions", "-o", out, "-n", "2", "--seed", "9", "--force").returncode == 0
     assert (out / "static_0.csv").read_text() != first
-    assert_one_line_error(otpviz("synth-motions", "-o", out, "-n", "0"), "--count")
+    one_line_error(otpviz("synth-motions", "-o", out, "-n", "0"), "--count")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from otpviz.evaluation.synthetic import StaticHandoverParams, static_handover
-from otpviz.prediction.configs import CONFIGS, resolve_configs
+from otpviz.prediction.configs import CONFIGS, UnknownConfigError, resolve_configs
 from otpviz.prediction.minjerk import minjerk_position
 from otpviz.prediction.otp import OTPPredictor, PredictorConfig, least_squares_velocity, static_otp
 from otpviz.types import Event, Phase
@@ -233,5 +233,10 @@ def test_eight_named_configs_and_alias():
     paper = resolve_configs(["paper"])[0]
     assert paper.name == "paper" and replace(paper, name="fix+lin+tf") == CONFIGS["fix+lin+tf"]
     assert [c.name for c in resolve_configs(["all"])] == list(CONFIGS)
-    with pytest.raises(KeyError, match="unknown config"):
+    with pytest.raises(UnknownConfigError, match="unknown config"):
         resolve_configs(["nope"])
+
+
+def test_a_config_named_twice_runs_once():
+    assert [c.name for c in resolve_configs(["all", "paper"])] == list(CONFIGS)
+    assert [c.name for c in resolve_configs(["paper", "all"])] == ["paper", *list(CONFIGS)[1:]]

@@ -139,6 +139,7 @@ def test_recording_without_depth_is_refused(tmp_path):
         RecordingSource(path).__enter__()
 
 
+@pytest.mark.slow
 def test_no_camera_is_a_clear_error():
     import pyrealsense2 as rs
 
@@ -204,6 +205,7 @@ def test_noise_statistics_match_the_model():
     assert np.all(noisy[:, : band - 1] == 0) and (noisy[:, band + 2 : 190] > 0).mean() > 0.99
 
 
+@pytest.mark.slow
 def test_synth_writes_a_recording_that_plays_back_with_its_ground_truth(tmp_path):
     m = scenario_motion("standing", 30.0, seed=3)
     m.t, m.joints = m.t[:20], m.joints[:20]
@@ -225,6 +227,7 @@ def test_synth_writes_a_recording_that_plays_back_with_its_ground_truth(tmp_path
     assert all(np.array_equal(a.depth, b.depth) for a, b in zip(frames, again))
 
 
+@pytest.mark.slow
 def test_synth_from_a_dataset_skeleton(dev_set, tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "otpviz", "synth", "--motion", str(dev_set / "motion_normal_1_skeleton.npz"),
@@ -278,6 +281,7 @@ def test_annotations_round_trip_and_missing_keys(tmp_path):
         read_annotation(rec)
 
 
+@pytest.mark.slow
 def test_synth_cli_errors(tmp_path):
     def run(*args):
         return subprocess.run([sys.executable, "-m", "otpviz", "synth", *args], capture_output=True, text=True, timeout=120)

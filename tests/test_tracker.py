@@ -1,5 +1,6 @@
 """The hand tracker on analytic depth scenes (exact ray casting through a pinhole)."""
 
+import threading
 import time
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, project, ray_table
 from otpviz.sources.analytic import DEPTH_SCALE, Scene, depth_frame, person_scene
 from otpviz.tracking.hand import TrackerConfig, locate_hand, locate_hand_reference
-from otpviz.tracking.init import AsyncInitializer, DepthInitializer, InitError, Initializer, PixelInitializer
+from otpviz.tracking.init import AsyncInitializer, DepthInitializer, InitError, Initializer, InitJob, PixelInitializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.types import Frame, TrackStatus
 
@@ -247,50 +248,87 @@ def test_pixel_initializer_and_hole():
         PixelInitializer(5000, 1).detect(frame)
 
 
-class SlowDetector(Initializer):
-    """The paper's OpenPose step stand-in: the right answer, 0.35 s late."""
+class ManualInitializer(Initializer):
+    """The paper's slow OpenPose step, finished by the test: ``begin`` returns a running job,
+    :meth:`finish` completes the latest one with the right answer."""
 
-    name = "slow"
+    name = "manual"
 
-    def __init__(self, delay_s: float = 0.35) -> None:
-        self.delay_s = delay_s
+    def __init__(self) -> None:
+        self.jobs: list[InitJob] = []
 
-    def detect(self, frame):
-        time.sleep(self.delay_s)
-        return DepthInitializer(CameraMount()).detect(frame)
+    def begin(self, frame):
+        self.jobs.append(InitJob(frame))
+        return self.jobs[-1]
+
+    def finish(self) -> None:
+        job = self.jobs[-1]
+        job.finish(position=DepthInitializer(CameraMount()).detect(job.frame))
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
 
 
 def test_async_initializer_catches_up_without_skipping_frames():
     frames = [f for _, f in reach_frames(SMALL, n=30, speed_mps=0.5)]
-    tracker = HandTracker(initializer=AsyncInitializer(SlowDetector(0.35)), mount=CameraMount(), buffer_frames=15)
+    init, clock = ManualInitializer(), FakeClock()
+    tracker = HandTracker(initializer=init, mount=CameraMount(), buffer_frames=15, clock=clock)
     out = []
-    t_start = time.perf_counter()
     for k, frame in enumerate(frames):
-        # frames arrive in real time, 30 fps
-        time.sleep(max(0.0, t_start + k / 30 - time.perf_counter()))
-        frame.arrival_s = time.perf_counter()
-        out.extend(tracker.process(frame))
+        clock.now = frame.arrival_s = k / 30  # frames arrive at 30 fps
+        if k == 11:  # the detector answers 0.367 s after the first frame
+            init.finish()
+        got = tracker.process(frame)
+        assert len(got) == (12 if k == 11 else 0 if k < 11 else 1)
+        out.extend(got)
     out.extend(tracker.flush())
     assert [o.frame_number for o in out] == list(range(30))  # every frame once, in order
     assert all(o.status is not TrackStatus.LOST for o in out)
-    assert tracker.stats.dropped == 0
-    assert out[0].delay_ms >= 340  # the detector's time
-    buffered = [o for o in out if o.queue_ms > 100]
-    assert 8 <= len(buffered) <= 13  # about 0.35 s of 30 fps frames waited
-    assert np.median([o.delay_ms for o in out[-10:]]) < 20  # back to steady state
+    assert tracker.stats.dropped == 0 and len(init.jobs) == 1
     assert out[0].events == ("initialized",)
+    # each buffered frame waited from its arrival to the answer; afterwards there is no queue
+    np.testing.assert_allclose([o.delay_ms for o in out[:12]], [(11 - k) / 30 * 1000 for k in range(12)])
+    np.testing.assert_allclose([o.queue_ms for o in out[:12]], [(11 - k) / 30 * 1000 for k in range(12)])
+    assert all(o.delay_ms == 0.0 for o in out[12:])
 
 
 def test_async_buffer_overflow_drops_oldest_and_says_so():
     frames = [f for _, f in reach_frames(SMALL, n=12, speed_mps=0.5)]
-    tracker = HandTracker(initializer=AsyncInitializer(SlowDetector(0.3)), mount=CameraMount(), buffer_frames=4)
+    init = ManualInitializer()
+    tracker = HandTracker(initializer=init, mount=CameraMount(), buffer_frames=4, clock=FakeClock())
     out = []
-    for frame in frames:  # all at once, faster than the detector
+    for frame in frames:  # all before the detector answers
         out.extend(tracker.process(frame))
+    assert out == []
+    init.finish()
     out.extend(tracker.flush())
     assert tracker.stats.dropped == 12 - 1 - 4
     assert [o.frame_number for o in out] == [0, 8, 9, 10, 11]
     assert out[0].events == ("buffer_overflow", "initialized")
+
+
+def test_async_initializer_runs_the_detector_on_a_worker_thread():
+    release = threading.Event()
+
+    class Gated(Initializer):
+        name = "gated"
+
+        def detect(self, frame):
+            if not release.wait(10):
+                raise InitError("never released")
+            return np.array([0.1, 0.0, 1.0])
+
+    (_, frame), = list(reach_frames(SMALL, n=1))
+    job = AsyncInitializer(Gated()).begin(frame)
+    assert not job.done()  # begin returned while the detector waits
+    release.set()
+    assert job.wait(10) and job.done()
+    np.testing.assert_array_equal(job.result(), [0.1, 0.0, 1.0])
 
 
 def test_track_loss_and_reinitialization_events():

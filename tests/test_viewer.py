@@ -3,19 +3,16 @@
 
 import os
 import signal
-import socket
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import BUNDLED, ENV, _free_port, _otpviz as otpviz, wait_until
 
-ROOT = Path(__file__).resolve().parents[1]
-BUNDLED = ROOT / "recordings" / "standing_handover.db3"
+pytestmark = pytest.mark.slow
 GREEN, RED = np.array([40, 200, 70]), np.array([230, 50, 40])
-ENV = dict(os.environ, CI="1")  # no analytics from SDK or viewer
+PAPER = "fix\\+lin\\+tf"  # the paper's configuration under its own name, escaped in entity paths
 
 
 def rerun_exe():
@@ -30,15 +27,10 @@ def n_frames() -> int:
     return json.loads(BUNDLED.with_suffix(".json").read_text())["n_frames"]
 
 
-def otpviz(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "otpviz", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, env=ENV)
-
-
 @pytest.fixture(scope="module")
 def export_rrd(tmp_path_factory):
     out = tmp_path_factory.mktemp("export") / "bundled.rrd"
-    proc = otpviz("export", BUNDLED, "-o", out, "-c", "paper", "-c", "fix")
+    proc = otpviz("export", BUNDLED, "-o", out, "-c", "fix+lin+tf", "-c", "fix")
     assert proc.returncode == 0, proc.stderr
     assert "wrote" in proc.stdout
     return out
@@ -78,15 +70,18 @@ def test_rrd_holds_every_entity_and_a_row_per_frame(export_rrd):
         "/world/hand/seed", "/world/hand/approx", "/world/hand/position", "/world/hand/trail", "/world/otp/reference",
         "/events", "/plots/speed", "/plots/delay_ms", "/session/info",
     ]
-    for cfg in ("paper", "fix"):
+    for cfg in (PAPER, "fix"):
         expected += [f"/world/otp/{cfg}/{k}" for k in ("static", "dynamic", "integrated", "box/coarse", "box/fine")]
         expected += [f"/plots/error/{cfg}/{a}" for a in "xyz"] + [f"/plots/weight/{cfg}"]
     missing = [p for p in expected if p not in chunks]
     assert not missing, missing
-    for p in ("/world/camera/depth", "/world/camera/color", "/plots/delay_ms", "/world/otp/paper/box/fine"):
+    for p in ("/world/camera/depth", "/world/camera/color", "/plots/delay_ms", f"/world/otp/{PAPER}/box/fine"):
         assert rows(chunks[p]) == n, p
-    timelines = set().union(*(c.timeline_names for c in chunks["/world/otp/paper/box/fine"]))
+    timelines = set().union(*(c.timeline_names for c in chunks[f"/world/otp/{PAPER}/box/fine"]))
     assert {"frame", "sensor_time", "reach"} <= timelines
+    # the box limits: one column from the first frame to the last, at the box sizes
+    frames, lims = column(chunks[f"/plots/error/{PAPER}/limit_coarse_y"], "Scalars:scalars")
+    assert list(frames) == [0, n - 1] and [v[0] for v in lims] == pytest.approx([0.35, 0.35])
 
 
 def test_rrd_explains_itself_and_carries_the_blueprint(export_rrd):
@@ -96,7 +91,7 @@ def test_rrd_explains_itself_and_carries_the_blueprint(export_rrd):
     assert len(reader.blueprints()) == 1 and len(reader.recordings()) == 1
     (info,) = chunks_by_path(export_rrd)["/session/info"]
     text = str(info.to_record_batch().to_pylist())
-    for needle in ("standing_handover.db3", "otpviz", "pyrealsense2", "rerun-sdk", "\"name\": \"paper\"", "initial_fixation"):
+    for needle in ("standing_handover.db3", "otpviz", "pyrealsense2", "rerun-sdk", "\"name\": \"fix+lin+tf\"", "initial_fixation"):
         assert needle in text, needle
     verify = subprocess.run([rerun_exe(), "rrd", "verify", str(export_rrd)], capture_output=True,
                             text=True, timeout=120, env=ENV)
@@ -109,8 +104,8 @@ def test_boxes_are_red_before_convergence_and_green_after(export_rrd):
 
     ann = read_annotation(BUNDLED)
     chunks = chunks_by_path(export_rrd)
-    frames, colors = column(chunks["/world/otp/paper/box/fine"], "Boxes3D:colors")
-    _, errs_x = column(chunks["/plots/error/paper/x"], "Scalars:scalars")
+    frames, colors = column(chunks[f"/world/otp/{PAPER}/box/fine"], "Boxes3D:colors")
+    _, errs_x = column(chunks[f"/plots/error/{PAPER}/x"], "Scalars:scalars")
     rgba = np.array([c[0] for c in colors], dtype=np.uint32)
     rgb = np.stack([(rgba >> 24) & 255, (rgba >> 16) & 255, (rgba >> 8) & 255], axis=1)
     green = np.all(rgb == GREEN, axis=1)
@@ -120,14 +115,8 @@ def test_boxes_are_red_before_convergence_and_green_after(export_rrd):
     assert red[first_green_for_good - 1]
     assert np.all(green[first_green_for_good:])
     # consistent with the errors logged in the plots: inside the 10 cm box from there on
-    assert ann.reference_otp is not None and FINE_BOXES_M[0] == 0.10
-    assert all(e[0] <= 0.05 + 1e-9 for e in errs_x[-(len(frames) - first_green_for_good):])
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    assert ann.reference_otp is not None
+    assert all(e[0] <= FINE_BOXES_M[0] / 2 + 1e-9 for e in errs_x[-(len(frames) - first_green_for_good):])
 
 
 @pytest.fixture(scope="module")
@@ -139,12 +128,15 @@ def headless_viewer():
     port = _free_port()
     proc = subprocess.Popen([exe, "--headless", "--bind", "127.0.0.1", "--port", str(port), "--window-size", "1600x900"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=ENV, start_new_session=True)
+    import socket
+    import time
+
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             pytest.skip(f"the headless viewer cannot start here: {proc.stdout.read().decode(errors='replace')[-300:]}")
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
+        with socket.socket() as sock:
+            if sock.connect_ex(("127.0.0.1", port)) == 0:
                 break
         time.sleep(0.2)
     else:
@@ -157,13 +149,20 @@ def headless_viewer():
     proc.wait(10)
 
 
-def _screenshot(viewer, frame, path):
-    viewer.set_time("frame", sequence=frame, play_state="paused")
-    time.sleep(2.0)
-    viewer.save_screenshot(str(path))
+def _screenshot(viewer, frame, path, ready):
+    """Screenshots of ``frame`` until ``ready(image)`` holds: the viewer loads and draws
+    asynchronously, so poll instead of guessing how long it takes."""
     import cv2
 
-    return cv2.imread(str(path))[..., ::-1].astype(int)
+    viewer.set_time("frame", sequence=frame, play_state="paused")
+
+    def shot():
+        viewer.save_screenshot(str(path))
+        img = cv2.imread(str(path))
+        img = None if img is None else img[..., ::-1].astype(int)
+        return img if img is not None and ready(img) else None
+
+    return wait_until(shot, 60, f"the viewer to draw frame {frame}", every_s=0.5)
 
 
 def _count(img, color):
@@ -172,22 +171,26 @@ def _count(img, color):
 
 def test_viewer_renders_boxes_turning_green(headless_viewer, export_rrd, tmp_path):
     headless_viewer.open(str(export_rrd))
-    time.sleep(3.0)
-    early = _screenshot(headless_viewer, 55, tmp_path / "early.png")  # reaching: outside the fine box
-    late = _screenshot(headless_viewer, 85, tmp_path / "late.png")  # after the transfer: inside
+
+    def red(img):  # reaching: outside the fine box
+        return _count(img, RED) > 100 and _count(img, RED) > 3 * _count(img, GREEN)
+
+    def green(img):  # after the transfer: inside
+        return _count(img, GREEN) > 100 and _count(img, GREEN) > 3 * _count(img, RED)
+
+    early = _screenshot(headless_viewer, 55, tmp_path / "early.png", red)
+    late = _screenshot(headless_viewer, 85, tmp_path / "late.png", green)
     for img in (early, late):
         assert img.shape[0] >= 800 and img.std() > 20, "a blank screenshot"
-    assert _count(early, RED) > 100 and _count(early, RED) > 3 * _count(early, GREEN)
-    assert _count(late, GREEN) > 100 and _count(late, GREEN) > 3 * _count(late, RED)
+    assert not green(early) and not red(late)
 
 
 def test_interrupted_replay_leaves_a_valid_rrd(tmp_path):
     out = tmp_path / "cut.rrd"
     proc = subprocess.Popen([sys.executable, "-m", "otpviz", "replay", str(BUNDLED), "--realtime", "--save", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (out.exists() and out.stat().st_size > 2_000_000):
-        time.sleep(0.05)  # frames are arriving at real time: interrupt in the middle of the reach
+    # frames arrive at real time (3 s): interrupt once the first ones are in the file
+    wait_until(lambda: out.exists() and out.stat().st_size > 2_000_000, 120, "the replay to write 2 MB")
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert "Traceback" not in stderr
@@ -198,12 +201,8 @@ def test_interrupted_replay_leaves_a_valid_rrd(tmp_path):
     assert verify.returncode == 0, verify.stderr
 
 
-def test_cli_errors_are_one_line(tmp_path, export_rrd):
-    def one_line(proc, *needles):
-        err = proc.stderr.strip()
-        assert proc.returncode != 0 and "Traceback" not in err and len(err.splitlines()) == 1, err
-        for n in needles:
-            assert n in err, err
+def test_cli_errors_are_one_line(tmp_path, export_rrd, one_line_error):
+    one_line = one_line_error
 
     one_line(otpviz("export", tmp_path / "missing.db3", "-o", tmp_path / "a.rrd"), "missing.db3", "no such")
     one_line(otpviz("export", BUNDLED, "-o", export_rrd), "exists", "--force")

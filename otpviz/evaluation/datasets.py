@@ -14,12 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from otpviz.sidecars import DataError, read_sidecar, vec3
+
 CSV_HEADER = "t,x,y,z"
-REQUIRED_KEYS = ("robot_position", "human_initial_position", "reference_otp", "transfer_time")
-
-
-class DataError(ValueError):
-    """Bad input data; the message is one line naming the file and the problem."""
 
 
 @dataclass
@@ -60,40 +57,6 @@ def read_trajectory_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0].copy(), data[:, 1:4].copy()
 
 
-def _vec3(meta: dict, key: str, path: Path) -> np.ndarray:
-    try:
-        v = np.asarray(meta[key], dtype=float)
-    except (TypeError, ValueError):
-        raise DataError(f"{path}: {key!r} is not a list of 3 numbers") from None
-    if v.shape != (3,) or not np.isfinite(v).all():
-        raise DataError(f"{path}: {key!r} is not a list of 3 finite numbers")
-    return v
-
-
-def read_sidecar(path: Path) -> dict:
-    """Read and check a motion's JSON sidecar."""
-    try:
-        meta = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except json.JSONDecodeError as exc:
-        raise DataError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
-    if not isinstance(meta, dict):
-        raise DataError(f"{path}: expected a JSON object")
-    missing = [k for k in REQUIRED_KEYS if k not in meta]
-    if missing:
-        raise DataError(f"{path}: missing key(s) {', '.join(missing)}")
-    for key in ("robot_position", "human_initial_position", "reference_otp"):
-        _vec3(meta, key, path)
-    try:
-        tt = float(meta["transfer_time"])
-    except (TypeError, ValueError):
-        raise DataError(f"{path}: 'transfer_time' is not a number") from None
-    if not np.isfinite(tt):
-        raise DataError(f"{path}: 'transfer_time' is not finite")
-    return meta
-
-
 def load_motion(csv_path: Path) -> Motion:
     """Load the motion whose hand trajectory is ``csv_path`` (sidecar and chest beside it)."""
     csv_path = Path(csv_path)
@@ -116,9 +79,9 @@ def load_motion(csv_path: Path) -> Motion:
         t=t,
         hand=hand,
         chest=chest,
-        robot_position=_vec3(meta, "robot_position", sidecar),
-        human_position=_vec3(meta, "human_initial_position", sidecar),
-        reference_otp=_vec3(meta, "reference_otp", sidecar),
+        robot_position=vec3(meta, "robot_position", sidecar),
+        human_position=vec3(meta, "human_initial_position", sidecar),
+        reference_otp=vec3(meta, "reference_otp", sidecar),
         transfer_time=float(meta["transfer_time"]),
         valid=bool(meta.get("valid", True)),
         meta=meta,

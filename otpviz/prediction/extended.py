@@ -56,36 +56,51 @@ WALKING_WEIGHTS: tuple = (
 
 @dataclass(frozen=True)
 class ExtendedConfig:
+    """Parameters of ``extended``; lengths in m, speeds in m/s, times and windows in s. Windows
+    are spans of time, not sample counts, so any frame rate gives the same behaviour (each
+    velocity slope still uses at least 3 samples)."""
+
     name: str = "extended"
     description: str = "walking: a linear prior fitted on real handovers, ended where the hand stops; standing: chest-relative minimum jerk"
     #: OTP - robot = walking_features(...) @ walking_weights, (14, 3): least squares (ridge 10 on all
     #: but the constant) over every frame of the last second before the transfer, dev 0-249
     walking_weights: tuple = WALKING_WEIGHTS
-    body_window: int = 30  # samples for the chest velocity (a second: steps sway the chest)
-    hand_window: int = 5  # samples for the relative hand velocity
+    body_window_s: float = 0.972  # chest velocity slope (about a second: steps sway the chest)
+    hand_window_s: float = 0.138  # slope of the hand relative to the chest
+    end_window_s: float = 0.072  # slope of the hand for the end test (short: the end is sudden)
     onset_speed_mps: float = 0.4  # relative hand speed towards the robot that starts a reach ...
-    onset_frames: int = 2  # ... held this many frames ...
-    onset_extension_m: float = 0.2  # ... once the hand is this much farther out than lately (arm swing: +-0.12 m)
+    onset_frames: int = 2  # ... held this many observations ...
+    onset_extension_m: float = 0.2  # ... once the hand is this much farther out than ...
+    onset_extension_window_s: float = 0.48  # ... within this span (arm swing: +-0.12 m)
     onset_lookback_s: float = 0.6  # t_0 goes back at most this far ...
     rest_speed_mps: float = 0.15  # ... to the last sample where the hand moved out slower than this
+    history_s: float = 1.98  # relative hand history kept for onset and peak
     default_reach_s: float = 0.6  # reach duration before the relative speed peak is seen
+    min_before_peak_s: float = 0.1  # no speed peak is taken this soon after t_0
     weight_before_peak: float = 0.25  # the model's share before the peak fixes its end time
+    min_progress: float = 0.02  # below this minimum-jerk progress the model gets no weight
     peak_drop_ratio: float = 0.85  # the peak is past when the speed drops below this share of its max
     max_hand_speed_mps: float = 6.0  # a sample implying more is a tracking snap, left out
+    max_rejected: int = 3  # more snaps in a row than this: the point really moved
     min_approach_mps: float = 0.2  # below this the person is treated as standing
     start_distance_m: float = 2.0  # predictions start when the chest is this close (or a reach starts)
     # the end of a walking person's reach, all while the hand is within end_near_robot_m of the robot:
     end_near_robot_m: float = 1.1
-    end_fast_mps: float = 0.8  # the hand closed in on the predicted point faster than this lately ...
+    end_fast_mps: float = 0.8  # the hand closed in on the predicted point faster than this ...
+    end_fast_window_s: float = 0.31  # ... within this span, ...
     end_closing_mps: float = 0.7  # ... and now slower, ...
     end_near_prior_m: float = 0.35  # ... this close to it; or
     end_leave_mps: float = 0.4  # it approaches the robot slower than this (it is on its way past)
 
     def __post_init__(self) -> None:
-        ok = (2 <= self.hand_window <= 50 and 2 <= self.body_window <= 100 and 0.05 <= self.default_reach_s <= 5.0
+        windows = (self.body_window_s, self.hand_window_s, self.end_window_s, self.onset_extension_window_s,
+                   self.onset_lookback_s, self.history_s, self.end_fast_window_s)
+        ok = (all(0.0 < w <= 10.0 for w in windows) and 0.05 <= self.default_reach_s <= 5.0
               and 0.0 < self.peak_drop_ratio < 1.0 and np.shape(self.walking_weights) == (14, 3)
               and np.isfinite(self.walking_weights).all() and 0.0 < self.end_near_robot_m <= 5.0
-              and 0.0 <= self.end_closing_mps < self.end_fast_mps <= 10.0 and 0.0 < self.end_near_prior_m <= 2.0)
+              and 0.0 <= self.end_closing_mps < self.end_fast_mps <= 10.0 and 0.0 < self.end_near_prior_m <= 2.0
+              and 1 <= self.onset_frames <= 100 and 0 <= self.max_rejected <= 100
+              and 0.0 <= self.weight_before_peak <= 1.0 and 0.0 <= self.min_progress < 1.0)
         if not ok:
             raise ValueError(f"extended config {self.name!r}: absurd parameter value")
 
@@ -102,10 +117,12 @@ def walking_features(robot: np.ndarray, chest: np.ndarray, v_chest: np.ndarray, 
 
 
 class _Track:
-    """Recent samples of one point, without the ones that jump faster than ``max_speed``."""
+    """Recent samples of one point over ``window_s`` (at least ``min_samples`` of them), without
+    the ones that jump faster than ``max_speed``."""
 
-    def __init__(self, window: int, max_speed: float, max_rejected: int = 3) -> None:
-        self.samples: deque = deque(maxlen=window)
+    def __init__(self, window_s: float, max_speed: float, max_rejected: int = 3, min_samples: int = 3) -> None:
+        self.samples: deque = deque()
+        self.window_s, self.min_samples = window_s, min_samples
         self.max_speed = max_speed
         self.max_rejected = max_rejected
         self.rejected = 0
@@ -121,6 +138,8 @@ class _Track:
                 self.samples.clear()  # not a snap: the track moved for good, start over there
         self.rejected = 0
         self.samples.append((t, *x.tolist()))
+        while len(self.samples) > self.min_samples and self.samples[0][0] < t - self.window_s:
+            self.samples.popleft()
         self.last = x
         return True
 
@@ -129,18 +148,22 @@ class _Track:
 
 
 class ExtendedPredictor:
-    """Same interface as :class:`otpviz.prediction.otp.OTPPredictor`."""
+    """Same interface as :class:`otpviz.prediction.otp.OTPPredictor`. Each update: track the
+    chest and the chest-relative hand, decide walking or standing, start predicting near the
+    robot, then the walking step (prior, end test) or the standing step (onset, peak, minimum
+    jerk)."""
 
     def __init__(self, config: ExtendedConfig, robot_position, human_position) -> None:
-        self.config = config
+        cfg = self.config = config
         self.robot = np.asarray(robot_position, dtype=float)
         self.human = np.asarray(human_position, dtype=float)
-        self.body = _Track(config.body_window, config.max_hand_speed_mps)
-        self.rel = _Track(config.hand_window, config.max_hand_speed_mps)
-        self.hand = _Track(3, config.max_hand_speed_mps)  # a short window: the end is sudden
-        self.closing: deque = deque(maxlen=10)  # the hand's closing speed on the prediction, m/s
-        self.rel_history: deque = deque(maxlen=60)  # (t, relative hand, relative speed)
+        self.body = _Track(cfg.body_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
+        self.rel = _Track(cfg.hand_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
+        self.hand = _Track(cfg.end_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
+        self.closing: deque = deque()  # (t, the hand's closing speed on the prediction, m/s)
+        self.rel_history: deque = deque()  # (t, relative hand, relative speed)
         self.t_last = -math.inf
+        self.dt = 0.0  # the latest observation interval, s
         self.t0: float | None = None
         self.x0_rel: np.ndarray | None = None
         self.tf: float | None = None
@@ -152,79 +175,24 @@ class ExtendedPredictor:
         self.last: PredictionStep | None = None
 
     def update(self, t: float, hand_position, body_position=None) -> PredictionStep:
-        cfg = self.config
         t, hand = check_observation(t, hand_position, self.t_last)
-        self.t_last = t
-        chest = self.human if body_position is None else np.asarray(body_position, dtype=float)
-        if chest.shape != (3,) or not np.isfinite(chest).all():
-            chest = self.human
+        self.dt, self.t_last = (t - self.t_last if math.isfinite(self.t_last) else 0.0), t
         if self.phase is Phase.ENDED:
             self.last = replace(self.last, t=t, events=())
             return self.last
-        self.hand.add(t, hand)
-        self.body.add(t, chest)
-        c = self.body.last
-        v_c = self.body.velocity()
-        v_c[2] = 0.0
-        walking = self._approach(c, v_c) >= cfg.min_approach_mps
-        self.rel.add(t, hand - c)
-        rel = self.rel.last
-        v_rel = self.rel.velocity()
+        c, v_c, rel, v_rel = self._observe(t, hand, self._chest(body_position))
         speed_rel = float(np.linalg.norm(v_rel))
-        self.rel_history.append((t, rel, speed_rel))
+        walking = self._approach(c, v_c) >= self.config.min_approach_mps
         events: list[Event] = []
-        near = float(np.linalg.norm(c[:2] - self.robot[:2])) < cfg.start_distance_m
+        near = float(np.linalg.norm(c[:2] - self.robot[:2])) < self.config.start_distance_m
         if self.started is None and (near or self.t0 is not None):
             self.started = t
             events.append(Event.INTENT)
-
-        u, _ = self._frame(c)
-        toward = float(v_rel[:2] @ u)
-        if walking:  # the reach model is for standing people
-            self.t0, self.peak_done, self.onset_run = None, False, 0
-        elif self.t0 is None:
-            ext = [float(h[1][:2] @ u) for h in self.rel_history]
-            reaching = toward > cfg.onset_speed_mps and ext[-1] - min(ext[-15:]) > cfg.onset_extension_m
-            self.onset_run = self.onset_run + 1 if (reaching and len(self.rel.samples) >= 3) else 0
-            if self.onset_run >= cfg.onset_frames:
-                self._start_reach(t, u)
-                events.append(Event.DYNAMIC_USABLE)
-        elif not self.peak_done:
-            self.max_speed = max(self.max_speed, speed_rel)
-            if speed_rel < cfg.peak_drop_ratio * self.max_speed and t - self.t0 > 0.1:
-                self.peak_done = True
-                t_peak = max(self.rel_history, key=lambda h: h[2] if h[0] >= self.t0 else -1)[0]
-                self.tf = t_peak + (t_peak - self.t0)
-                self.tf = max(self.tf, t + 1.0 / 30)
-                events.append(Event.PEAK)
-
         if walking:
-            prior = self.robot + walking_features(self.robot, c, v_c, hand) @ np.asarray(cfg.walking_weights)
-            weight, dynamic, integrated = 0.0, None, prior
-            if self.started is not None and self._walking_end(hand, prior):
-                self.phase, integrated = Phase.ENDED, hand.copy()
-                events.append(Event.END_TIME)
+            prior, weight, dynamic, integrated = self._walking_step(hand, c, v_c, events)
         else:
-            prior = 0.5 * (self.robot + c)
-            if self.t0 is None:
-                weight, dynamic, integrated = 0.0, None, prior
-            else:
-                if not self.peak_done:  # no end before the speed peak says when the reach ends
-                    self.tf = max(self.tf, t + 1.0 / 30)
-                s = min((t - self.t0) / (self.tf - self.t0), 1.0)
-                prog = minjerk_progress(s)
-                rel_f = self.x0_rel + (rel - self.x0_rel) / max(prog, 1e-3)
-                # the chest where it will be at t_f
-                c_f = c + v_c * max(self.tf - t, 0.0)
-                dynamic = c_f + rel_f
-                weight = s if self.peak_done else min(s, cfg.weight_before_peak)
-                if prog < 0.02:
-                    weight = 0.0
-                integrated = weight * dynamic + (1 - weight) * prior
-                if t >= self.tf:
-                    self.phase = Phase.ENDED
-                    integrated = dynamic
-                    events.append(Event.END_TIME)
+            self._track_reach(t, c, v_rel, speed_rel, events)
+            prior, weight, dynamic, integrated = self._standing_step(t, c, v_c, rel, events)
         if self.phase is not Phase.ENDED:
             self.phase = Phase.BLENDING if self.t0 is not None else Phase.FIXATION
         if self.started is None:
@@ -235,6 +203,81 @@ class ExtendedPredictor:
             t0=self.started, ts=self.t0, tf=self.tf, speed_mps=speed_rel, events=tuple(events),
         )
         return self.last
+
+    # -- steps -------------------------------------------------------------------------------
+
+    def _chest(self, body_position) -> np.ndarray:
+        """The chest this step: the body track's, else the annotated initial position."""
+        if body_position is None:
+            return self.human
+        chest = np.asarray(body_position, dtype=float)
+        return chest if chest.shape == (3,) and np.isfinite(chest).all() else self.human
+
+    def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray):
+        """Feed the tracks; (chest, its horizontal velocity, relative hand, its velocity)."""
+        self.hand.add(t, hand)
+        self.body.add(t, chest)
+        c = self.body.last
+        v_c = self.body.velocity()
+        v_c[2] = 0.0
+        self.rel.add(t, hand - c)
+        rel, v_rel = self.rel.last, self.rel.velocity()
+        _push(self.rel_history, (t, rel, float(np.linalg.norm(v_rel))), self.config.history_s)
+        return c, v_c, rel, v_rel
+
+    def _walking_step(self, hand, c, v_c, events):
+        """(prior, weight, dynamic, integrated) for a walking person: the linear prior, and the
+        hand itself once the end test fires. The reach model is for standing people."""
+        self.t0, self.peak_done, self.onset_run = None, False, 0
+        prior = self.robot + walking_features(self.robot, c, v_c, hand) @ np.asarray(self.config.walking_weights)
+        integrated = prior
+        if self.started is not None and self._walking_end(hand, prior):
+            self.phase, integrated = Phase.ENDED, hand.copy()
+            events.append(Event.END_TIME)
+        return prior, 0.0, None, integrated
+
+    def _track_reach(self, t, c, v_rel, speed_rel, events) -> None:
+        """A standing person's reach: its onset (t_0), then its relative speed peak (t_f)."""
+        cfg = self.config
+        u, _ = self._frame(c)
+        if self.t0 is None:
+            toward = float(v_rel[:2] @ u)
+            ext = [float(h[1][:2] @ u) for h in self.rel_history if h[0] >= t - cfg.onset_extension_window_s]
+            reaching = toward > cfg.onset_speed_mps and ext[-1] - min(ext) > cfg.onset_extension_m
+            self.onset_run = self.onset_run + 1 if (reaching and len(self.rel.samples) >= 3) else 0
+            if self.onset_run >= cfg.onset_frames:
+                self._start_reach(t, u)
+                events.append(Event.DYNAMIC_USABLE)
+        elif not self.peak_done:
+            self.max_speed = max(self.max_speed, speed_rel)
+            if speed_rel < cfg.peak_drop_ratio * self.max_speed and t - self.t0 > cfg.min_before_peak_s:
+                self.peak_done = True
+                t_peak = max(self.rel_history, key=lambda h: h[2] if h[0] >= self.t0 else -1)[0]
+                self.tf = max(t_peak + (t_peak - self.t0), t + self.dt)
+                events.append(Event.PEAK)
+
+    def _standing_step(self, t, c, v_c, rel, events):
+        """(prior, weight, dynamic, integrated) for a standing person: half-way between robot and
+        chest, blended with minimum jerk on the chest-relative hand once a reach has started."""
+        cfg = self.config
+        prior = 0.5 * (self.robot + c)
+        if self.t0 is None:
+            return prior, 0.0, None, prior
+        if not self.peak_done:  # no end before the speed peak says when the reach ends
+            self.tf = max(self.tf, t + self.dt)
+        s = min((t - self.t0) / (self.tf - self.t0), 1.0)
+        prog = minjerk_progress(s)
+        rel_f = self.x0_rel + (rel - self.x0_rel) / max(prog, 1e-3)
+        dynamic = c + v_c * max(self.tf - t, 0.0) + rel_f  # the chest where it will be at t_f
+        weight = s if self.peak_done else min(s, cfg.weight_before_peak)
+        if prog < cfg.min_progress:
+            weight = 0.0
+        integrated = weight * dynamic + (1 - weight) * prior
+        if t >= self.tf:
+            self.phase = Phase.ENDED
+            integrated = dynamic
+            events.append(Event.END_TIME)
+        return prior, weight, dynamic, integrated
 
     # -- pieces ------------------------------------------------------------------------------
 
@@ -257,12 +300,14 @@ class ExtendedPredictor:
         v = self.hand.velocity()
         to_otp = prediction - hand
         dist = float(np.linalg.norm(to_otp))
-        self.closing.append(float(v @ to_otp) / max(dist, 1e-6))
+        _push(self.closing, (self.t_last, float(v @ to_otp) / max(dist, 1e-6)), cfg.end_fast_window_s)
         to_robot = self.robot[:2] - hand[:2]
         near = float(np.linalg.norm(to_robot))
         if near > cfg.end_near_robot_m or len(self.hand.samples) < 3:
             return False
-        stopped = self.closing[-1] < cfg.end_closing_mps and max(self.closing) > cfg.end_fast_mps and dist < cfg.end_near_prior_m
+        closing = self.closing[-1][1]
+        fastest = max(c for _, c in self.closing)
+        stopped = closing < cfg.end_closing_mps and fastest > cfg.end_fast_mps and dist < cfg.end_near_prior_m
         return stopped or float(v[:2] @ to_robot) / near < cfg.end_leave_mps
 
     def _start_reach(self, t: float, u: np.ndarray) -> None:
@@ -277,5 +322,12 @@ class ExtendedPredictor:
                 onset = prev
                 break
         self.t0, self.x0_rel = onset[0], onset[1].copy()
-        self.tf = max(self.t0 + cfg.default_reach_s, t + 1.0 / 30)
+        self.tf = max(self.t0 + cfg.default_reach_s, t + self.dt)
         self.max_speed = 0.0
+
+
+def _push(history: deque, item: tuple, span_s: float) -> None:
+    """Append ``(t, ...)`` and drop what is older than ``span_s`` before it."""
+    history.append(item)
+    while history[0][0] < item[0] - span_s:
+        history.popleft()

@@ -66,40 +66,6 @@ class PredictorConfig:
             raise ValueError(f"predictor config {self.name!r}: absurd value for {', '.join(bad)}")
 
 
-def _paper_config(fix: bool, lin: bool, tf: bool) -> PredictorConfig:
-    parts = [p for p, on in (("fix", fix), ("lin", lin), ("tf", tf)) if on]
-    name = "+".join(parts) or "base"
-    desc = ", ".join(
-        [
-            "initial fixation" if fix else "no fixation",
-            "linear weights" if lin else "quadratic weights",
-            "end-time update at speed peak" if tf else "fixed end time t_0 + 1.24 s",
-        ]
-    )
-    return PredictorConfig(name=name, description=desc, initial_fixation=fix, linear_weights=lin, end_time_update=tf)
-
-
-#: The paper's 2^3 feature combinations, all features first.
-PAPER_CONFIGS: dict[str, PredictorConfig] = {
-    c.name: c
-    for c in (
-        _paper_config(fix, lin, tf)
-        for fix, lin, tf in (
-            (True, True, True),
-            (True, True, False),
-            (True, False, True),
-            (True, False, False),
-            (False, True, True),
-            (False, True, False),
-            (False, False, True),
-            (False, False, False),
-        )
-    )
-}
-#: Another name for the full method, as the paper evaluates it.
-ALIASES = {"paper": "fix+lin+tf"}
-
-
 def least_squares_velocity(samples) -> np.ndarray:
     """Slope (m/s) of the least-squares line through ``samples``, a sequence of
     ``(t, x, y, z)`` tuples (s, m). Plain floats: this runs on every frame of every config."""

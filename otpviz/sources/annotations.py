@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from otpviz.evaluation.datasets import DataError, read_sidecar
+from otpviz.sidecars import DataError, read_sidecar
 from otpviz.geometry import CameraMount
 from otpviz.types import HANDS
 

@@ -135,6 +135,23 @@ PAPER_SUITE = [
 ]
 
 
+def describe(sc: Scenario) -> str:
+    """One line for ``otpviz synth --list-scenarios``."""
+    parts = [f"{sc.role}", f"{sc.height_m:.2f} m person", f"starts at x={sc.start_m[0]:+.1f} m, y={sc.start_m[1]:.1f} m"]
+    if sc.obj:
+        parts.append(f"holding a {sc.obj}")
+    if sc.pregrasp:
+        parts.append({"table": "takes the object from a table", "hand_change": "passes it left to right",
+                      "two_hands": "holds it with both hands"}[sc.pregrasp])
+    if not sc.approach:
+        parts[2] = f"stands at x={sc.start_m[0]:+.1f} m, y={sc.stop_y_m:.1f} m"
+    if sc.posture != "normal":
+        parts.append("hands close to the body" if sc.posture == "close" else "hands far from the body")
+    if sc.wave_s:
+        parts.append(f"waves {sc.wave_s:.0f} s first")
+    return ", ".join(parts)
+
+
 def vary(s: Scenario, rng: np.random.Generator) -> Scenario:
     """Realistic variation of one scenario: reach duration 1.24 +- 0.28 s with an asymmetric
     speed profile, where the human stops, where the hand goes."""

@@ -27,6 +27,9 @@ from otpviz.types import Frame
 log = logging.getLogger(__name__)
 
 RECORDING_SUFFIXES = (".db3", ".bag")
+#: the D435's depth resolutions (width, height) and frame rates (librealsense 2.59's mode table)
+D435_RESOLUTIONS = {"424x240": (424, 240), "480x270": (480, 270), "640x360": (640, 360), "640x480": (640, 480), "848x480": (848, 480)}
+D435_FPS = (6, 15, 30, 60, 90)
 
 
 class SourceError(Exception):
@@ -308,6 +311,22 @@ class LiveSource:
             except RuntimeError:
                 pass
             self._pipeline = None
+
+
+def record_camera(config: LiveConfig, seconds: float) -> int:
+    """Record a live camera to ``config.record_to`` for ``seconds`` (Ctrl-C stops earlier and
+    keeps the file); returns the frames recorded."""
+    n = 0
+    with LiveSource(config) as cam:
+        t_end = time.monotonic() + seconds
+        try:
+            for _ in cam:
+                n += 1
+                if time.monotonic() >= t_end:
+                    break
+        except KeyboardInterrupt:
+            pass
+    return n
 
 
 class RecordingWriter:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from otpviz.evaluation.datasets import DataError, read_sidecar
+from otpviz.sidecars import DataError, read_sidecar
 from otpviz.geometry import CameraMount, Intrinsics, ray_table
 from otpviz.sources import body as B
 
@@ -324,6 +324,45 @@ def write_recording(
         **(motion.meta or {}),
     }
     out.with_suffix(".json").write_text(json.dumps(sidecar, indent=1) + "\n")
+    return sidecar
+
+
+def plan_renders(out: Path, fps: float, seed: int, motion: Path | None = None, scenario: str | None = None,
+                 suite: str | None = None) -> list[tuple[Path, Callable[[], SynthMotion]]]:
+    """(output .db3, motion maker) for each recording that ``otpviz synth`` renders: one dataset
+    skeleton, one scenario, or a suite into the folder ``out``. Nothing is rendered yet."""
+    out = Path(out)
+    if suite is None:
+        return [(out, (lambda: dataset_motion(motion, fps)) if motion is not None else (lambda: scenario_motion(scenario, fps, seed)))]
+    if suite != "paper":
+        raise DataError(f"unknown suite {suite!r} (known: paper)")
+    if out.exists() and not out.is_dir():
+        raise DataError(f"{out}: is a file; --suite writes a folder")
+    return [(out / f"paper_{k + 1:02d}_{name}.db3", lambda n=name, k=k: scenario_motion(n, fps, seed * 1000 + k))
+            for k, name in enumerate(B.PAPER_SUITE)]
+
+
+def render_recording(
+    motion: SynthMotion,
+    out: Path,
+    intr: Intrinsics,
+    fps: float,
+    seed: int = 0,
+    on_frame: Callable[[int, int], None] | None = None,
+) -> dict:
+    """:func:`write_recording` through temporary names, renamed into ``out`` and its sidecar only
+    once complete: a failed or interrupted render leaves nothing behind."""
+    out = Path(out)
+    tmp = out.with_name(f".{out.stem}.partial.db3")
+    tmp.unlink(missing_ok=True)
+    try:
+        sidecar = write_recording(motion, tmp, intr, fps, seed=seed, on_frame=on_frame)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        tmp.with_suffix(".json").unlink(missing_ok=True)
+        raise
+    tmp.replace(out)
+    tmp.with_suffix(".json").replace(out.with_suffix(".json"))
     return sidecar
 
 

@@ -21,10 +21,8 @@ import rerun as rr
 from otpviz import __version__
 from otpviz.geometry import CameraMount
 from otpviz.prediction.otp import PredictorConfig
-from otpviz.session import Session, run
+from otpviz.session import build_session, run
 from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
-from otpviz.tracking.init import DepthInitializer
-from otpviz.tracking.tracker import HandTracker
 from otpviz.viz.blueprint import default_blueprint
 from otpviz.viz.rerun_sink import RerunSink
 
@@ -65,18 +63,27 @@ def process_recording(
     configs: list[PredictorConfig],
     realtime: bool = False,
     on_progress: Callable[[int], None] | None = None,
+    on_start: Callable[[], None] | None = None,
 ) -> int:
-    """Track, predict and log every frame of ``recording`` into ``rec``; returns frames read."""
+    """Track, predict and log every frame of ``recording`` into ``rec``; returns frames read.
+    ``on_start`` is called once the recording and its sidecar have been checked."""
     from otpviz.sources.realsense import RecordingSource
 
     ann = optional_annotation(recording)
-    names = [c.name for c in configs]
-    mount = ann.mount if ann else CameraMount()
-    tracker = HandTracker(initializer=DepthInitializer(mount, hand=ann.hand if ann else "right"), mount=mount)
-    session = Session(tracker, configs, ann)
-    sink = RerunSink(rec, names, tracker.mount, session_info(recording.name, configs, ann))
+    session = build_session(configs, ann)
+    sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(recording.name, configs, ann))
     with RecordingSource(recording, realtime=realtime) as source:
+        if on_start is not None:
+            on_start()
         return run(source, session, [sink], on_progress=on_progress)
+
+
+def process_camera(cam, rec: rr.RecordingStream, configs: list[PredictorConfig], mount: CameraMount,
+                   initializer=None, hand: str = "right") -> int:
+    """Track, predict and log a live camera (an open :class:`LiveSource`) into ``rec``."""
+    session = build_session(configs, mount=mount, initializer=initializer, hand=hand)
+    sink = RerunSink(rec, [c.name for c in configs], mount, session_info(cam.device_name, configs, None))
+    return run(cam, session, [sink])
 
 
 def export(
@@ -84,6 +91,7 @@ def export(
     out: Path,
     configs: list[PredictorConfig],
     on_progress: Callable[[int], None] | None = None,
+    on_start: Callable[[], None] | None = None,
 ) -> tuple[int, bool]:
     """Write ``out`` (.rrd with the default blueprint). Returns (frames, interrupted): on Ctrl-C
     the frames done so far are kept in a valid file. Writes to a temporary name first, so an
@@ -100,7 +108,7 @@ def export(
             on_progress(n)
 
     try:
-        process_recording(recording, rec, configs, on_progress=progress)
+        process_recording(recording, rec, configs, on_progress=progress, on_start=on_start)
     except KeyboardInterrupt:
         interrupted = True
     except BaseException:
@@ -111,6 +119,14 @@ def export(
     rec.disconnect()  # writes the footer: the file is complete
     tmp.replace(out)
     return frames, interrupted
+
+
+def frame_count(recording: Path) -> int:
+    """Frames in a recording as its sidecar says (for a progress bar), 0 if it does not say."""
+    try:
+        return int(json.loads(sidecar_path(recording).read_text())["n_frames"])
+    except (OSError, KeyError, ValueError, TypeError):
+        return 0
 
 
 def has_display() -> bool:
@@ -155,5 +171,44 @@ def start_viewer(web: bool) -> tuple[subprocess.Popen, str, str | None]:
     raise RuntimeError("the rerun viewer did not start within 20 s")
 
 
-def stream_to_viewer(rec: rr.RecordingStream, url: str, configs: list[PredictorConfig]) -> None:
-    rec.connect_grpc(url, default_blueprint=default_blueprint([c.name for c in configs]))
+def view(run_into: Callable[[rr.RecordingStream], int], configs: list[PredictorConfig], web: bool,
+         save: Path | None, name: str, echo: Callable[[str], None] = print) -> None:
+    """Shared by replay and live: ``run_into(rec)`` logs a session into a viewer (native, or the
+    web viewer on 127.0.0.1) or into the .rrd ``save``. Ctrl-C ends the run early; with
+    ``save`` the frames done are kept. The viewer process is stopped on every exit path."""
+    rec = new_recording(name)
+    proc = None
+    blueprint = default_blueprint([c.name for c in configs])
+    if save is not None:
+        rec.save(str(save), default_blueprint=blueprint)
+    else:
+        proc, url, web_url = start_viewer(web)
+        rec.connect_grpc(url, default_blueprint=blueprint)
+        if web_url:
+            echo(f"web viewer: {web_url}  (Ctrl-C to stop)")
+    done = False
+    try:
+        try:
+            n = run_into(rec)
+        except KeyboardInterrupt:
+            n = None
+        rec.flush()
+        rec.disconnect()
+        if save is not None:
+            echo(f"wrote {save}" + ("" if n is None else f" ({n} frames)"))
+        elif proc is not None and web:
+            echo("done; the web viewer keeps serving until Ctrl-C")
+            try:
+                proc.wait()
+            except KeyboardInterrupt:
+                pass
+        done = True
+    finally:
+        # a native viewer window stays open for the user once the run is complete; a web
+        # server, or any viewer of a failed run, is stopped
+        if proc is not None and (web or not done) and proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(5)
+            except subprocess.TimeoutExpired:
+                proc.kill()

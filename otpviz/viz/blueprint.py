@@ -2,24 +2,26 @@
 
 from __future__ import annotations
 
+import rerun as rr
 import rerun.blueprint as rrb
 
 
 def default_blueprint(configs: list[str]) -> rrb.Blueprint:
     """3D scene (depth cloud, hand, OTPs, boxes); depth and color; error, weight, speed and delay
     plots; the event log. The time panel starts paused on the ``frame`` timeline."""
+    parts = [rr.escape_entity_path_part(c) for c in configs]  # fix+lin+tf is not a plain path part
     # the 3D view shows the first configuration's OTPs and boxes; the others are a click away
     scene = rrb.Spatial3DView(
         name=f"scene (robot frame), OTPs of {configs[0]}",
         origin="world",
-        contents=["+ /world/**", *[f"- /world/otp/{c}/**" for c in configs[1:]]],
+        contents=["+ /world/**", *[f"- /world/otp/{p}/**" for p in parts[1:]]],
         # from behind and above the robot's right shoulder, looking at the space between the two
         eye_controls=rrb.EyeControls3D(
             kind=rrb.Eye3DKind.Orbital, position=(1.3, -0.9, 1.9), look_target=(0.0, 0.7, 1.0), eye_up=(0.0, 0.0, 1.0)
         ),
     )
     error_views = [
-        rrb.TimeSeriesView(name=f"|error| {c} (m)", origin=f"plots/error/{c}") for c in configs
+        rrb.TimeSeriesView(name=f"|error| {c} (m)", origin=f"plots/error/{p}") for c, p in zip(configs, parts)
     ]
     return rrb.Blueprint(
         rrb.Horizontal(

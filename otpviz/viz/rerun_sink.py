@@ -27,7 +27,6 @@ OTP_COLORS = {"static": _rgb(80, 140, 255), "dynamic": _rgb(255, 170, 0), "integ
 REGION, BOUNDARY, SEED, APPROX, HAND, TRAIL, TRUTH = (
     _rgb(90, 170, 255), _rgb(255, 220, 0), _rgb(0, 255, 255), _rgb(255, 120, 0), _rgb(255, 255, 255), _rgb(200, 200, 200), _rgb(0, 255, 0))
 _NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to draw this frame
-LIMIT_EVERY_FRAMES = 15  # the box-limit lines need points along the time axis, not every frame
 REGION_MAX_POINTS = 1500
 TRAIL_FRAMES = 45
 
@@ -35,6 +34,8 @@ TRAIL_FRAMES = 45
 JPEG_QUALITY = 80  # color is logged as JPEG; depth raw (rerun compresses chunks; PNG cost 3 ms/frame)
 #: (name, half sizes in m) of the precision boxes drawn around the reference OTP
 BOXES = (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2)))
+#: (name, full sizes in m) of the box limits drawn as lines in the error plots
+LIMITS = (("coarse", COARSE_BOX_M), ("fine", np.full(3, FINE_BOXES_M[0])))
 
 
 def box_inside(integrated: np.ndarray | None, reference: np.ndarray, half_sizes: np.ndarray) -> bool:
@@ -53,6 +54,9 @@ class RerunSink:
         info: dict[str, str],
     ):
         self.rec, self.configs, self.mount = rec, configs, mount
+        #: each configuration's entity path part: names such as fix+lin+tf are escaped
+        self._part = {name: rr.escape_entity_path_part(name) for name in configs}
+        self._span: list[tuple[int, float]] = []  # (frame, sensor time) of the first and last frame
         self._static_done = False
         self._trail: list[np.ndarray] = []
         self._info = info
@@ -81,16 +85,17 @@ class RerunSink:
             rec.log("world/otp/reference", rr.Points3D([sf.reference_otp], colors=_rgb(255, 0, 255), radii=0.02,
                                                        labels=["reference OTP"]), static=True)
         for name in self.configs:
+            part = self._part[name]
             for axis in "xyz":
-                rec.log(f"plots/error/{name}/{axis}", rr.SeriesLines(names=f"|error {axis}| (m)"), static=True)
-            for label, lim in (("coarse", COARSE_BOX_M), ("fine", np.full(3, FINE_BOXES_M[0]))):
+                rec.log(f"plots/error/{part}/{axis}", rr.SeriesLines(names=f"|error {axis}| (m)"), static=True)
+            for label, lim in LIMITS:
                 for i, axis in enumerate("xyz"):
                     rec.log(
-                        f"plots/error/{name}/limit_{label}_{axis}",
+                        f"plots/error/{part}/limit_{label}_{axis}",
                         rr.SeriesLines(colors=GREY, widths=1.0, names=f"{label} box {axis}: {lim[i]:.2f} m"),
                         static=True,
                     )
-            rec.log(f"plots/weight/{name}", rr.SeriesLines(names=f"W ({name})"), static=True)
+            rec.log(f"plots/weight/{part}", rr.SeriesLines(names=f"W ({name})"), static=True)
         rec.log("plots/speed", rr.SeriesLines(names="hand speed (m/s)"), static=True)
         rec.log("plots/speed/peak", rr.SeriesPoints(colors=RED, markers="diamond", marker_sizes=6.0, names="peak detected"), static=True)
         rec.log("plots/delay_ms", rr.SeriesLines(names="tracking delay (ms)"), static=True)
@@ -107,6 +112,7 @@ class RerunSink:
         rec, obs = self.rec, sf.observation
         rec.set_time("frame", sequence=obs.frame_number)
         rec.set_time("sensor_time", duration=obs.t)
+        self._span = [self._span[0] if self._span else (obs.frame_number, obs.t), (obs.frame_number, obs.t)]
         if sf.reach_pct is not None:
             rec.set_time("reach", sequence=int(round(sf.reach_pct)))
         else:
@@ -142,14 +148,14 @@ class RerunSink:
         }
         for name in self.configs:
             for kind in ("static", "dynamic", "integrated"):
-                styles[f"world/otp/{name}/{kind}"] = (OTP_COLORS[kind], 0.025 if kind == "integrated" else 0.015, f"{kind} ({name})")
+                styles[f"world/otp/{self._part[name]}/{kind}"] = (OTP_COLORS[kind], 0.025 if kind == "integrated" else 0.015, f"{kind} ({name})")
         for path, (color, radius, label) in styles.items():
             rec.log(path, rr.Points3D.from_fields(colors=color, radii=radius, labels=label, show_labels=False), static=True)
         rec.log("world/hand/trail", rr.LineStrips3D.from_fields(colors=TRAIL, radii=0.003), static=True)
         if sf.reference_otp is not None:
             for name in self.configs:
                 for label, half in BOXES:
-                    rec.log(f"world/otp/{name}/box/{label}", rr.Boxes3D.from_fields(
+                    rec.log(f"world/otp/{self._part[name]}/box/{label}", rr.Boxes3D.from_fields(
                         centers=[sf.reference_otp], half_sizes=[half], radii=0.004 if label == "coarse" else 0.006,
                         show_labels=False), static=True)
 
@@ -181,11 +187,12 @@ class RerunSink:
 
     def _log_config(self, sf: SessionFrame, name: str) -> None:
         rec, step, ref = self.rec, sf.steps[name], sf.reference_otp
-        base = f"world/otp/{name}"
+        part = self._part[name]
+        base = f"world/otp/{part}"
         for kind in ("static", "dynamic", "integrated"):
             p = getattr(step, kind)
             rec.log(f"{base}/{kind}", rr.Points3D.from_fields(positions=_NONE if p is None else p[None]))
-        rec.log(f"plots/weight/{name}", rr.Scalars(step.weight))
+        rec.log(f"plots/weight/{part}", rr.Scalars(step.weight))
         if Event.PEAK in step.events:
             rec.log("plots/speed/peak", rr.Scalars(step.speed_mps))
         if ref is None:
@@ -198,14 +205,17 @@ class RerunSink:
         if step.integrated is not None:
             err = np.abs(step.integrated - ref)
             for i, axis in enumerate("xyz"):
-                rec.log(f"plots/error/{name}/{axis}", rr.Scalars(err[i]))
-        if sf.index % LIMIT_EVERY_FRAMES == 0:
-            self._log_limits(name)
+                rec.log(f"plots/error/{part}/{axis}", rr.Scalars(err[i]))
 
-    def _log_limits(self, name: str) -> None:
-        for i, axis in enumerate("xyz"):
-            self.rec.log(f"plots/error/{name}/limit_coarse_{axis}", rr.Scalars(COARSE_BOX_M[i]))
-            self.rec.log(f"plots/error/{name}/limit_fine_{axis}", rr.Scalars(FINE_BOXES_M[0]))
+    def _log_limits(self) -> None:
+        """The box limits as constant lines from the first frame to the last, in one column each."""
+        (f0, t0), (f1, t1) = self._span
+        indexes = [rr.TimeColumn("frame", sequence=[f0, f1]), rr.TimeColumn("sensor_time", duration=[t0, t1])]
+        for name in self.configs:
+            for label, lim in LIMITS:
+                for i, axis in enumerate("xyz"):
+                    self.rec.send_columns(f"plots/error/{self._part[name]}/limit_{label}_{axis}", indexes=indexes,
+                                          columns=rr.Scalars.columns(scalars=[lim[i], lim[i]]))
 
     def _log_events(self, sf: SessionFrame) -> None:
         rec, obs = self.rec, sf.observation
@@ -224,9 +234,8 @@ class RerunSink:
             rec.log("events", rr.TextLog(text, level=level))
 
     def close(self) -> None:
-        if self._static_done:  # close the limit lines at the last frame
-            for name in self.configs:
-                self._log_limits(name)
+        if self._static_done:
+            self._log_limits()
         self.rec.flush()
 
 

@@ -1,0 +1,28 @@
+"""What ``otpviz eval`` scores: the paths a user names, resolved into motion files or depth
+recordings (never a mix), and scored with every configuration."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from otpviz.evaluation.datasets import find_motion_files, load_motion
+from otpviz.evaluation.recordings import evaluate_recordings, find_recordings, is_recording_path
+from otpviz.evaluation.runner import EvalResult, evaluate
+from otpviz.sidecars import DataError
+
+
+def collect_inputs(paths: list[Path]) -> tuple[str, list]:
+    """("recording", recording paths) or ("motion", loaded motions) for the paths given."""
+    if any(is_recording_path(p) for p in paths):
+        if not all(is_recording_path(p) for p in paths):
+            raise DataError("give either depth recordings (.db3/.bag) or motion CSVs, not both")
+        return "recording", find_recordings(paths)
+    return "motion", [load_motion(f) for f in find_motion_files(paths)]
+
+
+def evaluate_inputs(kind: str, items: list, configs: list, on_item: Callable[[object], None] | None = None) -> EvalResult:
+    """Score ``configs`` on the items of :func:`collect_inputs`; ``on_item`` after each one."""
+    if kind == "recording":
+        return evaluate_recordings(items, configs, on_recording=on_item)
+    return evaluate(items, configs, on_motion=on_item)

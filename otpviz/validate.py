@@ -1,0 +1,66 @@
+"""Values a user gives on the command line, parsed and checked before any work starts. Every
+refusal is a :class:`UserError`: one line naming the flag or file, the value and what is allowed."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from otpviz import BUNDLED_RECORDING
+from otpviz.outputs import check_output
+
+
+class UserError(Exception):
+    """A problem with the user's input: reported as one line, exit code 2."""
+
+
+def plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    from otpviz.sources.realsense import D435_RESOLUTIONS
+
+    if text not in D435_RESOLUTIONS:
+        raise UserError(f"--resolution {text!r} is not a D435 depth mode ({', '.join(D435_RESOLUTIONS)})")
+    return D435_RESOLUTIONS[text]
+
+
+def check_fps(fps: int) -> int:
+    from otpviz.sources.realsense import D435_FPS
+
+    if fps not in D435_FPS:
+        raise UserError(f"--fps must be one of the D435's rates {', '.join(map(str, D435_FPS))}, got {fps}")
+    return fps
+
+
+def parse_vec3(text: str, option: str) -> list[float]:
+    try:
+        v = [float(c) for c in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(map(math.isfinite, v)):
+        raise UserError(f"{option} must be three numbers x,y,z in meters, got {text!r}")
+    return v
+
+
+def parse_mount(camera: str, tilt: float):
+    from otpviz.geometry import CameraMount
+
+    if not -90.0 < tilt < 90.0:
+        raise UserError(f"--tilt must be within (-90, 90) degrees, got {tilt}")
+    return CameraMount(position_m=tuple(parse_vec3(camera, "--camera")), tilt_deg=tilt)
+
+
+def recording_arg(recording: Path | None) -> Path:
+    path = recording or BUNDLED_RECORDING
+    if not path.exists():
+        raise UserError(f"{path}: no such recording")
+    return path
+
+
+def check_rrd(path: Path | None, option: str, force: bool) -> None:
+    if path is not None:
+        if path.suffix != ".rrd":
+            raise UserError(f"{path}: {option} writes an .rrd file")
+        check_output(path, force)
