@@ -97,6 +97,44 @@ def tracker_figures(repeats: int = 5) -> dict[str, float]:
     return out
 
 
+def pipeline_figures(repeats: int = 3) -> dict[str, float]:
+    """Body tracker and body + hand tracker ms per frame at 640x480 on a rendered walk-up-and-
+    reach (the whole per-frame tracking cost, re-anchoring frames included)."""
+    from otpviz.geometry import Intrinsics
+    from otpviz.sources.synthetic import DEPTH_SCALE, NoiseModel, Renderer, body_mesh, scenario_motion
+    from otpviz.tracking.body import BodyTracker
+    from otpviz.tracking.init import DepthInitializer
+    from otpviz.tracking.tracker import HandTracker
+    from otpviz.types import Frame
+
+    intr = Intrinsics.d435_depth(640, 480)
+    m = scenario_motion("normal", 30.0, 0)
+    renderer, rng = Renderer(intr, m.mount), np.random.default_rng(0)
+    frames = []
+    for k in range(0, len(m.t), 2):
+        clean, _ = renderer.render(body_mesh(m.joints[k]))
+        units = np.clip(np.round(NoiseModel().apply(clean, intr.fx, rng) / DEPTH_SCALE), 0, 65535).astype(np.uint16)
+        frames.append(Frame(units, DEPTH_SCALE, intr, float(m.t[k]), k, 0.0))
+    body_ms, total_ms = [], []
+    for _ in range(repeats):
+        body = BodyTracker(m.mount, chest_height_m=float(m.joints[0, 2, 2]))
+        tracker = HandTracker(initializer=DepthInitializer(m.mount), mount=m.mount)
+        hand = None
+        for f in frames:
+            f.arrival_s = time.perf_counter()
+            est = body.update(f.depth, f.depth_scale, f.intrinsics, f.timestamp_s, hand)
+            for obs in tracker.process(f, est):
+                hand = obs.position_robot
+                if obs.status.value != "lost":
+                    body_ms.append(est.processing_ms)
+                    total_ms.append(est.processing_ms + obs.processing_ms)
+    return {
+        "body_ms_640x480_median": float(np.median(body_ms)),
+        "tracker_total_ms_640x480_median": float(np.median(total_ms)),
+        "tracker_total_ms_640x480_p95": float(np.percentile(total_ms, 95)),
+    }
+
+
 def source_figures(workdir: Path) -> dict[str, float]:
     """Synth speed at 424x240, playback frames/s at both resolutions, MB per second recorded."""
     from otpviz.geometry import Intrinsics
@@ -156,6 +194,11 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
         )
     echo(f"  reference path (open3d, full cloud) 640x480: median {out['reference_ms_640x480_median']:.1f} ms per frame")
     echo(f"  steady-state delay, frame arrival to observation: median {out['delay_ms_median']:.2f} ms")
+    out.update(pipeline_figures())
+    echo("body and hand tracking on a rendered walk-up-and-reach at 640x480:")
+    echo(f"  body tracker: median {out['body_ms_640x480_median']:.2f} ms; body + hand: median "
+         f"{out['tracker_total_ms_640x480_median']:.2f} ms, p95 {out['tracker_total_ms_640x480_p95']:.2f} ms"
+         "   (target <= 1.5 ms median, <= 5 ms p95)")
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -243,7 +243,9 @@ def synth_cmd(
     out: Annotated[Optional[Path], typer.Option("--out", "-o", metavar="OUT", help="Output .db3 (or folder, with --suite).")] = None,
     motion: Annotated[Optional[Path], typer.Option(metavar="X_skeleton.npz", help="A dataset skeleton (its .json beside it).")] = None,
     scenario: Annotated[Optional[str], typer.Option(metavar="NAME", help="A parametric static handover (see --list-scenarios).")] = None,
-    suite: Annotated[Optional[str], typer.Option(metavar="NAME", help="'paper': the paper's 19 recordings, into the folder --out.")] = None,
+    suite: Annotated[Optional[str], typer.Option(metavar="NAME", help="Into the folder --out: 'paper' (the paper's 19 recordings) or 'dynamic' (the skeletons of --dataset).")] = None,
+    dataset: Annotated[Optional[Path], typer.Option(metavar="DIR", help="With --suite dynamic: a folder of motions with _skeleton.npz files.")] = None,
+    count: Annotated[Optional[int], typer.Option(metavar="N", help="With --suite: only the first N recordings.")] = None,
     resolution: Annotated[str, typer.Option(metavar="WxH", help="Depth resolution: 424x240 or 640x480 (and other D435 modes).")] = "424x240",
     fps: Annotated[int, typer.Option(metavar="N", help="Frames per second (6..90).")] = 30,
     seed: Annotated[int, typer.Option(metavar="S", help="Random seed: same seed, same recording.")] = 0,
@@ -266,7 +268,9 @@ def synth_cmd(
     if not 6 <= fps <= 90:
         raise UserError(f"--fps must be in 6..90, got {fps}")
     intr = Intrinsics.d435_depth(*parse_resolution(resolution))
-    jobs = plan_renders(out, fps, seed, motion=motion, scenario=scenario, suite=suite)
+    if count is not None and count < 1:
+        raise UserError(f"--count must be at least 1, got {count}")
+    jobs = plan_renders(out, fps, seed, motion=motion, scenario=scenario, suite=suite, dataset=dataset, count=count)
     if suite is not None:
         out.mkdir(parents=True, exist_ok=True)
     for path, _ in jobs:

@@ -17,6 +17,8 @@ from otpviz.geometry import CameraMount
 from otpviz.prediction.configs import make_predictor
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.sources.annotations import Annotation
+from otpviz.tracking.body import BodyTracker
+from otpviz.tracking.hand import check_depth
 from otpviz.tracking.init import DepthInitializer, Initializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.types import Frame, HandObservation, Phase, PredictionStep, TrackStatus
@@ -38,6 +40,8 @@ class SessionFrame:
     observation: HandObservation
     steps: dict[str, PredictionStep]
     truth: np.ndarray | None = None  # hand, robot frame (m)
+    hand_visible: bool | None = None  # whether the true hand can be seen (synthetic recordings)
+    chest_truth: np.ndarray | None = None  # robot frame (m)
     reference_otp: np.ndarray | None = None
     reach_pct: float | None = None  # percent of the movement t_0 -> transfer (first config's t_0)
 
@@ -48,10 +52,15 @@ class Sink(Protocol):
 
 
 class Session:
-    def __init__(self, tracker: HandTracker, configs: list[PredictorConfig], annotation: Annotation | None) -> None:
+    """Per frame: the body tracker, then the hand tracker (fed the body), then every predictor
+    (fed the hand and the body's chest)."""
+
+    def __init__(self, tracker: HandTracker, configs: list[PredictorConfig], annotation: Annotation | None,
+                 body: BodyTracker | None = None) -> None:
         if not configs:
             raise ValueError("a session needs at least one predictor configuration")
         self.tracker = tracker
+        self.body = body
         self.configs = configs
         self.annotation = annotation
         if annotation is not None:
@@ -61,15 +70,25 @@ class Session:
             human = robot + UNANNOTATED_HUMAN_OFFSET_M
         self.predictors = {c.name: make_predictor(c, robot, human) for c in configs}
         self._last: dict[str, PredictionStep] = {}
+        self._hand: np.ndarray | None = None  # the latest hand, robot frame: its arm is not torso
         self.index = 0
 
     def process(self, frame: Frame) -> list[SessionFrame]:
-        return [self._step(obs) for obs in self.tracker.process(frame)]
+        body = None
+        if self.body is not None:
+            try:
+                check_depth(frame.depth, frame.intrinsics)
+            except ValueError:
+                pass  # the hand tracker reports the bad frame
+            else:
+                body = self.body.update(frame.depth, frame.depth_scale, frame.intrinsics, frame.timestamp_s, self._hand)
+        return [self._step(obs) for obs in self.tracker.process(frame, body)]
 
     def flush(self) -> list[SessionFrame]:
         return [self._step(obs) for obs in self.tracker.flush()]
 
     def _step(self, obs: HandObservation) -> SessionFrame:
+        self._hand = obs.position_robot if obs.status is not TrackStatus.LOST else None
         if obs.status is not TrackStatus.LOST and obs.position_robot is not None:
             for name, pred in self.predictors.items():
                 try:
@@ -84,6 +103,8 @@ class Session:
             observation=obs,
             steps=steps,
             truth=ann.truth_at(obs.t) if ann else None,
+            hand_visible=ann.visible_at(obs.t) if ann else None,
+            chest_truth=ann.chest_at(obs.t) if ann else None,
             reference_otp=ann.reference_otp if ann else None,
         )
         first = steps[self.configs[0].name]
@@ -108,7 +129,9 @@ def build_session(
         mount, hand = annotation.mount, annotation.hand
     mount = mount or CameraMount()
     tracker = HandTracker(initializer=initializer or DepthInitializer(mount, hand=hand), mount=mount)
-    return Session(tracker, configs, annotation)
+    robot = annotation.robot_position if annotation is not None else None
+    chest = float(annotation.human_position[2]) if annotation is not None else None
+    return Session(tracker, configs, annotation, body=BodyTracker(mount, robot_m=robot, chest_height_m=chest))
 
 
 def run(source: Iterable[Frame], session: Session, sinks: list, on_progress=None) -> int:

@@ -103,6 +103,7 @@ class HandObservation:
     position_robot: np.ndarray | None = None
     velocity_robot: np.ndarray | None = None
     body_robot: np.ndarray | None = None  # the person's chest estimate, robot frame
+    body: object = field(default=None, repr=False)  # the body tracker's BodyEstimate on this frame
     processing_ms: float = 0.0  # tracking work on this frame
     delay_ms: float = 0.0  # frame arrival -> observation ready (queueing included)
     queue_ms: float = 0.0  # of which waiting in the catch-up buffer

@@ -46,7 +46,7 @@ def test_eval_writes_json_and_csv_and_refuses_to_overwrite(motions, tmp_path, ot
 def test_eval_single_motion(motions, otpviz):
     proc = otpviz("eval", motions / "static_0.csv", "-c", "paper", "-c", "fix")
     assert proc.returncode == 0, proc.stderr
-    assert "1 motions" in proc.stdout
+    assert "1 motion (0 skipped" in proc.stdout
 
 
 def test_bad_inputs_are_one_line_errors(motions, tmp_path, otpviz, one_line_error):

@@ -257,7 +257,7 @@ class ManualInitializer(Initializer):
     def __init__(self) -> None:
         self.jobs: list[InitJob] = []
 
-    def begin(self, frame):
+    def begin(self, frame, body=None):
         self.jobs.append(InitJob(frame))
         return self.jobs[-1]
 
@@ -318,7 +318,7 @@ def test_async_initializer_runs_the_detector_on_a_worker_thread():
     class Gated(Initializer):
         name = "gated"
 
-        def detect(self, frame):
+        def detect(self, frame, body=None):
             if not release.wait(10):
                 raise InitError("never released")
             return np.array([0.1, 0.0, 1.0])

@@ -19,26 +19,48 @@ from otpviz.sources.realsense import RECORDING_SUFFIXES, RecordingSource
 from otpviz.types import PredictionStep, TrackStatus
 
 
+#: the tracking figures' window before the reference transfer (the reach), s
+REACH_WINDOW_S = 1.0
+
+
 @dataclass
 class EvalSink:
-    """A session sink: per-configuration traces and tracking errors for the protocol's figures."""
+    """A session sink: per-configuration traces and the tracker's figures against the ground
+    truth (hand, its visibility, chest) where the sidecar has it."""
 
     configs: list[str]
+    transfer_time: float | None = None
     steps: dict[str, list[PredictionStep]] = field(default_factory=dict)
     errors_m: list[float] = field(default_factory=list)
+    reach_errors_m: list[float] = field(default_factory=list)
+    body_errors_m: list[float] = field(default_factory=list)
     delays_ms: list[float] = field(default_factory=list)
     frames: int = 0
     lost: int = 0
+    visible: int = 0
+    lost_visible: int = 0
+    reach: int = 0
+    lost_reach: int = 0
 
     def on_frame(self, sf: SessionFrame) -> None:
         self.frames += 1
         obs = sf.observation
-        if obs.status is TrackStatus.LOST:
-            self.lost += 1
-        else:
+        lost = obs.status is TrackStatus.LOST
+        in_reach = self.transfer_time is not None and self.transfer_time - REACH_WINDOW_S - 1e-6 <= obs.t <= self.transfer_time + 1e-6
+        self.lost += lost
+        self.visible += bool(sf.hand_visible)
+        self.lost_visible += bool(sf.hand_visible) and lost
+        self.reach += in_reach
+        self.lost_reach += in_reach and lost
+        if not lost:
             self.delays_ms.append(obs.delay_ms)
             if sf.truth is not None and obs.position_robot is not None:
-                self.errors_m.append(float(np.linalg.norm(obs.position_robot - sf.truth)))
+                e = float(np.linalg.norm(obs.position_robot - sf.truth))
+                self.errors_m.append(e)
+                if in_reach:
+                    self.reach_errors_m.append(e)
+        if sf.chest_truth is not None and obs.body_robot is not None:
+            self.body_errors_m.append(float(np.linalg.norm(obs.body_robot - sf.chest_truth)))
         for name in self.configs:
             self.steps.setdefault(name, []).append(sf.steps[name])
 
@@ -48,14 +70,34 @@ class EvalSink:
     def scores(self, name: str, reference_otp: np.ndarray, transfer_time: float):
         return {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time) for c in self.configs}
 
+    def merge(self, other: EvalSink) -> None:
+        """Pool another recording's tracking figures into these."""
+        for k in ("frames", "lost", "visible", "lost_visible", "reach", "lost_reach"):
+            setattr(self, k, getattr(self, k) + getattr(other, k))
+        for k in ("errors_m", "reach_errors_m", "body_errors_m", "delays_ms"):
+            getattr(self, k).extend(getattr(other, k))
+
     def tracking(self) -> dict:
-        e = np.array(self.errors_m)
+        def median(v):
+            return float(np.median(v)) if len(v) else None
+
+        def p95(v):
+            return float(np.percentile(v, 95)) if len(v) else None
+
         return {
             "frames": self.frames,
             "lost_frames": self.lost,
-            "error_median_m": float(np.median(e)) if len(e) else None,
-            "error_p95_m": float(np.percentile(e, 95)) if len(e) else None,
-            "delay_ms_median": float(np.median(self.delays_ms)) if self.delays_ms else None,
+            "error_median_m": median(self.errors_m),
+            "error_p95_m": p95(self.errors_m),
+            "delay_ms_median": median(self.delays_ms),
+            "visible_frames": self.visible,
+            "lost_visible_frames": self.lost_visible,
+            "reach_frames": self.reach,
+            "reach_lost_frames": self.lost_reach,
+            "reach_error_median_m": median(self.reach_errors_m),
+            "reach_error_p95_m": p95(self.reach_errors_m),
+            "body_error_median_m": median(self.body_errors_m),
+            "body_error_p95_m": p95(self.body_errors_m),
         }
 
 
@@ -95,15 +137,12 @@ def evaluate_recordings(
         if not ann.raw.get("valid", True):
             skipped += 1
             continue
-        sink = EvalSink(names)
+        sink = EvalSink(names, transfer_time=ann.transfer_time)
         with RecordingSource(path) as source:
             run(source, build_session(configs, ann), [sink])
         for name, score in sink.scores(path.stem, ann.reference_otp, ann.transfer_time).items():
             scores[name].append(score)
-        tracking.frames += sink.frames
-        tracking.lost += sink.lost
-        tracking.errors_m += sink.errors_m
-        tracking.delays_ms += sink.delays_ms
+        tracking.merge(sink)
         per_recording[path.stem] = sink.tracking()
         if on_recording is not None:
             on_recording(path)

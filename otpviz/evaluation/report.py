@@ -36,7 +36,7 @@ def format_table(result: EvalResult) -> str:
             f"   {_pct(lead['0.5']['in_10cm'])} {_pct(lead['0.5']['in_15cm'])}"
         )
     lines.append(
-        f"{result.n_motions} motions ({result.n_skipped} skipped as invalid). Figures: % of motions; "
+        f"{result.n_motions} motion{'' if result.n_motions == 1 else 's'} ({result.n_skipped} skipped as invalid). Figures: % of motions; "
         "convergence median: % of the movement (never = 100)."
     )
     tr = result.tracking
@@ -46,6 +46,17 @@ def format_table(result: EvalResult) -> str:
             f"{100 * tr['error_median_m']:.1f} cm, p95 {100 * tr['error_p95_m']:.1f} cm, "
             f"delay median {tr['delay_ms_median']:.2f} ms"
         )
+        if tr.get("visible_frames"):
+            lines.append(f"  hand in view: {tr['visible_frames']} frames, {tr['lost_visible_frames']} lost")
+        if tr.get("reach_error_median_m") is not None:
+            lines.append(
+                f"  last 1.0 s before the transfer: {tr['reach_frames']} frames, {tr['reach_lost_frames']} lost, "
+                f"error median {100 * tr['reach_error_median_m']:.1f} cm, p95 {100 * tr['reach_error_p95_m']:.1f} cm"
+            )
+        if tr.get("body_error_median_m") is not None:
+            lines.append(
+                f"  chest: error median {100 * tr['body_error_median_m']:.1f} cm, p95 {100 * tr['body_error_p95_m']:.1f} cm"
+            )
         per = {n: r for n, r in tr.get("recordings", {}).items() if r["error_median_m"] is not None}
         if len(per) > 1:  # which recordings track badly, worst first
             width = max(map(len, per))

@@ -82,7 +82,8 @@ class ExtendedConfig:
     peak_drop_ratio: float = 0.85  # the peak is past when the speed drops below this share of its max
     max_hand_speed_mps: float = 6.0  # a sample implying more is a tracking snap, left out
     max_rejected: int = 3  # more snaps in a row than this: the point really moved
-    min_approach_mps: float = 0.2  # below this the person is treated as standing
+    min_approach_mps: float = 0.2  # below this the person is treated as standing ...
+    walking_window_s: float = 0.3  # ... measured over this span
     start_distance_m: float = 2.0  # predictions start when the chest is this close (or a reach starts)
     # the end of a walking person's reach, all while the hand is within end_near_robot_m of the robot:
     end_near_robot_m: float = 1.1
@@ -93,7 +94,7 @@ class ExtendedConfig:
     end_leave_mps: float = 0.4  # it approaches the robot slower than this (it is on its way past)
 
     def __post_init__(self) -> None:
-        windows = (self.body_window_s, self.hand_window_s, self.end_window_s, self.onset_extension_window_s,
+        windows = (self.body_window_s, self.walking_window_s, self.hand_window_s, self.end_window_s, self.onset_extension_window_s,
                    self.onset_lookback_s, self.history_s, self.end_fast_window_s)
         ok = (all(0.0 < w <= 10.0 for w in windows) and 0.05 <= self.default_reach_s <= 5.0
               and 0.0 < self.peak_drop_ratio < 1.0 and np.shape(self.walking_weights) == (14, 3)
@@ -158,6 +159,9 @@ class ExtendedPredictor:
         self.robot = np.asarray(robot_position, dtype=float)
         self.human = np.asarray(human_position, dtype=float)
         self.body = _Track(cfg.body_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
+        # walking or standing is decided on the last moments: a person who walks up and stops
+        # before reaching is standing by the time the reach starts
+        self.recent_body = _Track(cfg.walking_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
         self.rel = _Track(cfg.hand_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
         self.hand = _Track(cfg.end_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
         self.closing: deque = deque()  # (t, the hand's closing speed on the prediction, m/s)
@@ -166,6 +170,7 @@ class ExtendedPredictor:
         self.dt = 0.0  # the latest observation interval, s
         self.t0: float | None = None
         self.x0_rel: np.ndarray | None = None
+        self.reach_chest: np.ndarray | None = None  # the chest at a standing reach's onset
         self.tf: float | None = None
         self.started: float | None = None
         self.peak_done = False
@@ -182,7 +187,7 @@ class ExtendedPredictor:
             return self.last
         c, v_c, rel, v_rel = self._observe(t, hand, self._chest(body_position))
         speed_rel = float(np.linalg.norm(v_rel))
-        walking = self._approach(c, v_c) >= self.config.min_approach_mps
+        walking = self._approach(c, self.recent_body.velocity()) >= self.config.min_approach_mps
         events: list[Event] = []
         near = float(np.linalg.norm(c[:2] - self.robot[:2])) < self.config.start_distance_m
         if self.started is None and (near or self.t0 is not None):
@@ -217,10 +222,13 @@ class ExtendedPredictor:
         """Feed the tracks; (chest, its horizontal velocity, relative hand, its velocity)."""
         self.hand.add(t, hand)
         self.body.add(t, chest)
+        self.recent_body.add(t, chest)
         c = self.body.last
         v_c = self.body.velocity()
         v_c[2] = 0.0
-        self.rel.add(t, hand - c)
+        # during a standing person's reach the chest stands still: the hand is taken relative
+        # to where it was at the onset (a tracked chest shifts when the arm hides the torso)
+        self.rel.add(t, hand - (c if self.reach_chest is None else self.reach_chest))
         rel, v_rel = self.rel.last, self.rel.velocity()
         _push(self.rel_history, (t, rel, float(np.linalg.norm(v_rel))), self.config.history_s)
         return c, v_c, rel, v_rel
@@ -228,7 +236,7 @@ class ExtendedPredictor:
     def _walking_step(self, hand, c, v_c, events):
         """(prior, weight, dynamic, integrated) for a walking person: the linear prior, and the
         hand itself once the end test fires. The reach model is for standing people."""
-        self.t0, self.peak_done, self.onset_run = None, False, 0
+        self.t0, self.peak_done, self.onset_run, self.reach_chest = None, False, 0, None
         prior = self.robot + walking_features(self.robot, c, v_c, hand) @ np.asarray(self.config.walking_weights)
         integrated = prior
         if self.started is not None and self._walking_end(hand, prior):
@@ -260,15 +268,17 @@ class ExtendedPredictor:
         """(prior, weight, dynamic, integrated) for a standing person: half-way between robot and
         chest, blended with minimum jerk on the chest-relative hand once a reach has started."""
         cfg = self.config
-        prior = 0.5 * (self.robot + c)
         if self.t0 is None:
+            prior = 0.5 * (self.robot + c)
             return prior, 0.0, None, prior
+        c = self.reach_chest
+        prior = 0.5 * (self.robot + c)
         if not self.peak_done:  # no end before the speed peak says when the reach ends
             self.tf = max(self.tf, t + self.dt)
         s = min((t - self.t0) / (self.tf - self.t0), 1.0)
         prog = minjerk_progress(s)
         rel_f = self.x0_rel + (rel - self.x0_rel) / max(prog, 1e-3)
-        dynamic = c + v_c * max(self.tf - t, 0.0) + rel_f  # the chest where it will be at t_f
+        dynamic = c + rel_f
         weight = s if self.peak_done else min(s, cfg.weight_before_peak)
         if prog < cfg.min_progress:
             weight = 0.0
@@ -308,7 +318,9 @@ class ExtendedPredictor:
         closing = self.closing[-1][1]
         fastest = max(c for _, c in self.closing)
         stopped = closing < cfg.end_closing_mps and fastest > cfg.end_fast_mps and dist < cfg.end_near_prior_m
-        return stopped or float(v[:2] @ to_robot) / near < cfg.end_leave_mps
+        # either way only after a reach: a person slowing down to stop has not handed over
+        reached = fastest > cfg.end_fast_mps
+        return stopped or (reached and float(v[:2] @ to_robot) / near < cfg.end_leave_mps)
 
     def _start_reach(self, t: float, u: np.ndarray) -> None:
         """t_0 and x_0 go back to the last sample, within ``onset_lookback_s``, where the hand was
@@ -322,6 +334,7 @@ class ExtendedPredictor:
                 onset = prev
                 break
         self.t0, self.x0_rel = onset[0], onset[1].copy()
+        self.reach_chest = self.body.last.copy()
         self.tf = max(self.t0 + cfg.default_reach_s, t + self.dt)
         self.max_speed = 0.0
 

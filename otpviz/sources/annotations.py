@@ -4,8 +4,11 @@ Keys shared with the dataset's sidecars: ``robot_position``, ``human_initial_pos
 ``reference_otp``, ``transfer_time`` (robot frame, m, s; the recording's device clock). Own keys:
 ``camera`` (``position_m``, ``tilt_deg``, ``yaw_deg``: the depth camera's pose in the robot frame),
 ``scenario`` (free text or an object), ``hand`` (``right``, the default, ``left`` or ``any``: the
-hand that hands over, which the depth initializer looks for) and, for synthetic recordings,
-``hand_truth`` (``[t, x, y, z]`` per frame, robot frame).
+hand that hands over, which the depth initializer looks for) and, for synthetic recordings, per
+frame: ``hand_truth`` and ``chest_truth`` (``[t, x, y, z]``, robot frame: the drawn hand's centre
+and the BODY_34 chest joint) and ``hand_visible`` (one boolean per ``hand_truth`` row: the hand's
+centre projects into the depth image and is not hidden behind another surface; see
+:func:`otpviz.sources.synthetic.hand_visible`).
 """
 
 from __future__ import annotations
@@ -33,15 +36,34 @@ class Annotation:
     transfer_time: float
     scenario: object = None
     hand_truth: np.ndarray | None = None  # (N, 4): t, x, y, z
+    hand_visible: np.ndarray | None = None  # (N,) bool, one per hand_truth row
+    chest_truth: np.ndarray | None = None  # (M, 4): t, x, y, z
     hand: str = "right"  # the hand that hands over: right, left or any
     raw: dict = field(default_factory=dict)
 
     def truth_at(self, t: float, tol_s: float = 1e-3) -> np.ndarray | None:
         """Ground-truth hand position (robot frame) at device time ``t``, if there is one."""
-        if self.hand_truth is None or len(self.hand_truth) == 0:
-            return None
-        k = int(np.argmin(np.abs(self.hand_truth[:, 0] - t)))
-        return self.hand_truth[k, 1:] if abs(self.hand_truth[k, 0] - t) <= tol_s else None
+        k = _row_at(self.hand_truth, t, tol_s)
+        return None if k is None else self.hand_truth[k, 1:]
+
+    def chest_at(self, t: float, tol_s: float = 1e-3) -> np.ndarray | None:
+        """Ground-truth chest (robot frame) at device time ``t``, if there is one."""
+        k = _row_at(self.chest_truth, t, tol_s)
+        return None if k is None else self.chest_truth[k, 1:]
+
+    def visible_at(self, t: float, tol_s: float = 1e-3) -> bool | None:
+        """Whether the true hand can be seen at device time ``t``; None where unknown."""
+        k = _row_at(self.hand_truth, t, tol_s)
+        return None if k is None or self.hand_visible is None else bool(self.hand_visible[k])
+
+
+def _row_at(rows: np.ndarray | None, t: float, tol_s: float) -> int | None:
+    """Index of the ``[t, ...]`` row at time ``t`` (within ``tol_s``), or None."""
+    if rows is None or len(rows) == 0:
+        return None
+    k = int(np.searchsorted(rows[:, 0], t))
+    best = min((j for j in (k - 1, k) if 0 <= j < len(rows)), key=lambda j: abs(rows[j, 0] - t))
+    return best if abs(rows[best, 0] - t) <= tol_s else None
 
 
 def sidecar_path(recording: Path) -> Path:
@@ -65,11 +87,12 @@ def read_annotation(recording: Path) -> Annotation:
         )
     except (TypeError, ValueError) as exc:
         raise DataError(f"{path}: bad camera pose ({exc})") from None
-    truth = None
-    if "hand_truth" in meta:
-        truth = np.asarray(meta["hand_truth"], dtype=float)
-        if truth.ndim != 2 or truth.shape[1] != 4 or not np.isfinite(truth).all():
-            raise DataError(f"{path}: hand_truth must be rows of [t, x, y, z]")
+    truth, chest = _rows(meta, "hand_truth", path), _rows(meta, "chest_truth", path)
+    visible = None
+    if "hand_visible" in meta:
+        visible = np.asarray(meta["hand_visible"])
+        if truth is None or visible.shape != (len(truth),) or visible.dtype != bool:
+            raise DataError(f"{path}: hand_visible must be one true/false per hand_truth row")
     hand = meta.get("hand", "right")
     if hand not in HANDS:
         raise DataError(f"{path}: hand must be right, left or any, got {hand!r}")
@@ -82,9 +105,24 @@ def read_annotation(recording: Path) -> Annotation:
         transfer_time=float(meta["transfer_time"]),
         scenario=meta.get("scenario"),
         hand_truth=truth,
+        hand_visible=visible,
+        chest_truth=chest,
         hand=hand,
         raw=meta,
     )
+
+
+def _rows(meta: dict, key: str, path: Path) -> np.ndarray | None:
+    """Optional per-frame ``[t, x, y, z]`` rows, sorted by time."""
+    if key not in meta:
+        return None
+    try:
+        rows = np.asarray(meta[key], dtype=float)
+    except (TypeError, ValueError):
+        rows = np.zeros((0, 0))
+    if rows.ndim != 2 or rows.shape[1] != 4 or not np.isfinite(rows).all() or np.any(np.diff(rows[:, 0]) <= 0):
+        raise DataError(f"{path}: {key} must be rows of [t, x, y, z] with increasing t")
+    return rows
 
 
 def write_annotation(

@@ -154,6 +154,26 @@ def body_mesh(joints: np.ndarray, obj_center: np.ndarray | None = None, obj: str
 # ---------------------------------------------------------------------------------- renderer
 
 
+#: a hand counts as hidden when the surface seen at its centre's pixel is more than this in front
+#: of the centre (the drawn hand's own surface lies at most 5 cm in front of it)
+VISIBLE_TOLERANCE_M = 0.06
+
+
+def hand_visible(intr: Intrinsics, mount: CameraMount, clean_depth_m: np.ndarray, hand_robot_m: np.ndarray,
+                 max_range_m: float) -> bool:
+    """The ground truth's visibility rule: the true hand centre projects into the depth image,
+    within the sensor's range, and the first surface along that pixel's ray lies no more than
+    ``VISIBLE_TOLERANCE_M`` in front of it (along the optical axis, noise-free depth)."""
+    p = mount.to_camera(hand_robot_m)
+    if not 0.0 < p[2] <= max_range_m:
+        return False
+    u, v = int(round(intr.ppx + intr.fx * p[0] / p[2])), int(round(intr.ppy + intr.fy * p[1] / p[2]))
+    if not (0 <= u < intr.width and 0 <= v < intr.height):
+        return False
+    seen = clean_depth_m[v, u]
+    return bool(seen > 0 and seen >= p[2] - VISIBLE_TOLERANCE_M)
+
+
 def hand_center(joints: np.ndarray) -> np.ndarray:
     """Center of the drawn right hand (palm sphere plus fingers): half-way from the
     BODY_34 hand joint to the hand tip. The ground truth a depth tracker can see."""
@@ -293,7 +313,7 @@ def write_recording(
 
     rng = np.random.default_rng(seed)
     renderer = Renderer(intr, motion.mount, table_xy_m=motion.table_xy_m)
-    hand_truth = []
+    hand_truth, chest_truth, visible = [], [], []
     with RecordingWriter(out, intr, int(round(fps)), depth_scale=DEPTH_SCALE) as writer:
         for k, t in enumerate(motion.t):
             oc = None if motion.obj_center is None else motion.obj_center[k]
@@ -301,7 +321,10 @@ def write_recording(
             noisy = noise.apply(clean, intr.fx, rng)
             units = np.clip(np.round(noisy / DEPTH_SCALE), 0, 65535).astype(np.uint16)
             writer.write(units, float(t), k, color)
-            hand_truth.append([round(float(t), 6), *(round(float(c), 5) for c in hand_center(motion.joints[k]))])
+            hand = hand_center(motion.joints[k])
+            hand_truth.append([round(float(t), 6), *(round(float(c), 5) for c in hand)])
+            chest_truth.append([round(float(t), 6), *(round(float(c), 5) for c in motion.joints[k, B.CHEST])])
+            visible.append(hand_visible(intr, motion.mount, clean, hand, noise.max_range_m))
             if on_frame is not None:
                 on_frame(k + 1, len(motion.t))
     chest0 = motion.joints[0, B.CHEST]
@@ -320,6 +343,8 @@ def write_recording(
         "camera": {"position_m": list(motion.mount.position_m), "tilt_deg": motion.mount.tilt_deg, "yaw_deg": motion.mount.yaw_deg},
         "hand": "right",
         "hand_truth": hand_truth,
+        "hand_visible": visible,
+        "chest_truth": chest_truth,
         "frame": {"name": "robot", "description": "z up, y from the robot towards the human, x = y cross z; m, s"},
         **(motion.meta or {}),
     }
@@ -327,19 +352,46 @@ def write_recording(
     return sidecar
 
 
+SUITES = ("paper", "dynamic")
+
+
 def plan_renders(out: Path, fps: float, seed: int, motion: Path | None = None, scenario: str | None = None,
-                 suite: str | None = None) -> list[tuple[Path, Callable[[], SynthMotion]]]:
+                 suite: str | None = None, dataset: Path | None = None,
+                 count: int | None = None) -> list[tuple[Path, Callable[[], SynthMotion]]]:
     """(output .db3, motion maker) for each recording that ``otpviz synth`` renders: one dataset
-    skeleton, one scenario, or a suite into the folder ``out``. Nothing is rendered yet."""
+    skeleton, one scenario, or a suite into the folder ``out``: ``paper`` (the paper's 19
+    scenarios) or ``dynamic`` (the valid skeletons of the motion folder ``dataset``, in natural
+    order, the first ``count`` of them). Nothing is rendered yet."""
     out = Path(out)
     if suite is None:
         return [(out, (lambda: dataset_motion(motion, fps)) if motion is not None else (lambda: scenario_motion(scenario, fps, seed)))]
-    if suite != "paper":
-        raise DataError(f"unknown suite {suite!r} (known: paper)")
+    if suite not in SUITES:
+        raise DataError(f"unknown suite {suite!r} (known: {', '.join(SUITES)})")
     if out.exists() and not out.is_dir():
         raise DataError(f"{out}: is a file; --suite writes a folder")
-    return [(out / f"paper_{k + 1:02d}_{name}.db3", lambda n=name, k=k: scenario_motion(n, fps, seed * 1000 + k))
-            for k, name in enumerate(B.PAPER_SUITE)]
+    if suite == "paper":
+        return [(out / f"paper_{k + 1:02d}_{name}.db3", lambda n=name, k=k: scenario_motion(n, fps, seed * 1000 + k))
+                for k, name in enumerate(B.PAPER_SUITE)][:count]
+    if dataset is None or not Path(dataset).is_dir():
+        raise DataError(f"{dataset}: --suite dynamic needs --dataset, a folder of motions with _skeleton.npz files")
+    skeletons = dataset_skeletons(Path(dataset))[:count]
+    return [(out / f"{p.name.removesuffix('_skeleton.npz')}.db3", lambda p=p: dataset_motion(p, fps)) for p in skeletons]
+
+
+def dataset_skeletons(folder: Path) -> list[Path]:
+    """The skeleton files of the valid motions in ``folder``, in natural order (_9 before _10)."""
+    def key(p: Path):
+        head, _, tail = p.name.removesuffix("_skeleton.npz").rpartition("_")
+        return (head, int(tail)) if tail.isdigit() else (p.name, -1)
+
+    found = []
+    for p in sorted(folder.glob("*_skeleton.npz"), key=key):
+        sidecar = p.with_name(p.name.removesuffix("_skeleton.npz") + ".json")
+        if sidecar.exists() and read_sidecar(sidecar).get("valid", True):
+            found.append(p)
+    if not found:
+        raise DataError(f"{folder}: no valid motions with <name>_skeleton.npz and <name>.json in this folder")
+    return found
 
 
 def render_recording(

@@ -50,6 +50,9 @@ class TrackerConfig:
     extremity_weight: float = 0.4
     #: the visible surface lies in front of the hand's center; move x_hand this far along the ray
     surface_to_center_m: float = 0.025
+    #: with the person's torso leaving the view, a hand this close to the image's edge (pixels)
+    #: is taken for gone
+    edge_margin_px: int = 8
 
     def __post_init__(self) -> None:
         checks = {
@@ -64,6 +67,7 @@ class TrackerConfig:
             "cut_margin_m": 0.0 <= self.cut_margin_m < self.region_radius_m,
             "approx_search_m": 0.0 < self.approx_search_m <= self.region_radius_m,
             "extremity_weight": 0.0 <= self.extremity_weight <= 10.0,
+            "edge_margin_px": 0 <= self.edge_margin_px <= 1000,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:

@@ -29,6 +29,7 @@ class InitJob:
     def __init__(self, frame: Frame) -> None:
         self.frame = frame
         self._done = threading.Event()
+        self.body = None  # the body estimate on ``frame``, if any
         self._position: np.ndarray | None = None
         self._error: Exception | None = None
 
@@ -57,18 +58,25 @@ class Initializer:
 
     name = "base"
 
-    def detect(self, frame: Frame) -> np.ndarray:
+    def detect(self, frame: Frame, body=None) -> np.ndarray:
+        """The hand on ``frame`` (camera frame, m); ``body`` is the body tracker's estimate on
+        it, for initializers that use one. Raises InitError when there is none."""
         raise NotImplementedError
 
-    def reanchor(self, frame: Frame) -> np.ndarray | None:
-        """A confident fresh hand position (camera frame, m) for a tracker that may have drifted,
-        or None. Only initializers that look at the whole person can say; a fixed pixel cannot."""
+    def reanchor(self, frame: Frame, body=None, current=None) -> np.ndarray | None:
+        """A confident fresh hand position (camera frame, m) for a tracker that may have drifted
+        from ``current`` (camera frame), or None. Only initializers that look at the whole
+        person can say; a fixed pixel cannot."""
         return None
 
-    def begin(self, frame: Frame) -> InitJob:
+    def implausible(self, position_cam: np.ndarray, body=None) -> str:
+        """Why a tracked position (camera frame, m) cannot be the hand, or "" if it can."""
+        return ""
+
+    def begin(self, frame: Frame, body=None) -> InitJob:
         job = InitJob(frame)
         try:
-            return job.finish(position=self.detect(frame))
+            return job.finish(position=self.detect(frame, body))
         except InitError as exc:
             return job.finish(error=exc)
 
@@ -111,6 +119,15 @@ class DepthInitializer(Initializer):
         hand: str = "right",
         stride: int = 2,
         max_limb_m2: float = 0.06,
+        arm_reach_m: float = 0.75,
+        min_reach_m: float = 0.25,
+        core_radius_m: float = 0.21,
+        hang_m: float = 0.68,
+        axis_weight: float = 2.0,
+        slack_m: float = 0.05,
+        better_by_m: float = 0.2,
+        reach_slack_m: float = 0.25,
+        prefer_tip: bool = True,
     ) -> None:
         if hand not in HANDS:
             raise ValueError(f"hand must be right, left or any, got {hand!r}")
@@ -123,14 +140,36 @@ class DepthInitializer(Initializer):
         #: a part sticking out of the torso larger than this (image area, m² at its depth) is
         #: furniture joined to the person, not a forearm and hand (about 0.03 m²)
         self.max_limb_m2 = max_limb_m2
-        #: work on every stride-th pixel: a person is big (coarser strides pick worse tips)
+        #: work on every stride-th pixel (at 424 pixels wide; the same angle at other widths): a
+        #: person is big (coarser strides pick worse tips)
         self.stride = stride
+        #: with a tracked body: the hand lies within arm_reach_m of its shoulder (dev skeletons:
+        #: at most 0.65-0.70 m to the hand's centre) and at least min_reach_m from it; torso,
+        #: hips and thighs lie within core_radius_m of the body's vertical axis (dev: the hand's
+        #: centre lies 0.39 m from it, 5 % nearer than 0.24 m; hips and knees 95 % within 0.22 m)
+        self.arm_reach_m, self.min_reach_m = arm_reach_m, min_reach_m
+        self.core_radius_m = core_radius_m
+        #: nothing of a hand hangs lower than this below its shoulder (dev: the hand's centre at
+        #: most 0.64 m, the fingertips some 5 cm lower): lower is a leg
+        self.hang_m = hang_m
+        #: the end of the arm is far from the shoulder and, weighted this much more, from the
+        #: body's axis (dev renders: 80 % of the visible hands found within 10 cm, against 60 %
+        #: for the distance from the shoulder alone)
+        self.axis_weight = axis_weight
+        #: a tracked hand is implausible only beyond every limit widened by this (the hand's
+        #: centre lies some 5 cm inside its surface, and the shoulders are estimates)
+        self.slack_m = slack_m
+        #: the reach most of all: the shoulder is placed from the height, which a person too
+        #: close for the head to be in view never shows
+        self.reach_slack_m = reach_slack_m
+        self.prefer_tip = prefer_tip
+        self.better_by_m = better_by_m
         self._rays, self._rays_for = None, None
 
     def person_mask(self, frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(mask of the person blob, robot-frame points (..., 3), depth (m)), on every stride-th
         pixel."""
-        k = self.stride
+        k = self._k(frame.intrinsics)
         z = depth_to_meters(frame.depth[::k, ::k], frame.depth_scale)
         robot = self._robot_rays(frame.intrinsics) * z[..., None] + np.asarray(self.mount.position_m, np.float32)
         vol = self.volume
@@ -157,11 +196,16 @@ class DepthInitializer(Initializer):
                 best, best_extent = label, extent
         return labels == best, robot, z
 
+    def _k(self, intr) -> int:
+        """The pixel step: ``stride`` at 424 pixels wide, the same angle at other widths."""
+        return max(1, int(round(self.stride * intr.width / 424)))
+
     def _robot_rays(self, intr) -> np.ndarray:
         """(H/k, W/k, 3) robot-frame direction of each stride-th pixel's ray, scaled so that
         depth z (m) along it is the robot-frame offset from the camera (one matmul per camera)."""
         if self._rays_for != intr:
-            rays = ray_table(intr)[:: self.stride, :: self.stride]
+            k = self._k(intr)
+            rays = ray_table(intr)[::k, ::k]
             cam = np.concatenate([rays, np.ones(rays.shape[:2] + (1,), np.float32)], axis=-1)
             self._rays, self._rays_for = (cam @ self.mount.rotation.T).astype(np.float32), intr
         return self._rays
@@ -179,16 +223,86 @@ class DepthInitializer(Initializer):
             return None
         return np.array([np.median(band[:, 0]), np.median(band[:, 1]) + 0.1, np.median(band[:, 2])])
 
-    def detect(self, frame: Frame) -> np.ndarray:
+    def detect(self, frame: Frame, body=None) -> np.ndarray:
+        if _usable(body):
+            return self.mount.to_camera(self.hand_on_body(body))
         return self._tip(frame, strict=False)
 
-    def reanchor(self, frame: Frame) -> np.ndarray | None:
+    def reanchor(self, frame: Frame, body=None, current=None) -> np.ndarray | None:
         """Only a hand that sticks out of the torso on the tracked side: falling back to the other
-        hand or to the nearest point would swap a drifting track for a wrong one."""
+        hand or to the nearest point would swap a drifting track for a wrong one. On a tracked
+        body, only a hand that is clearly more the end of the arm than ``current`` (camera
+        frame, the tracked hand), by ``better_by_m`` of the score."""
         try:
-            return self._tip(frame, strict=True)
+            if not _usable(body) or (self.prefer_tip and _standing(body)):
+                return self._tip(frame, strict=True)
+        except InitError:
+            if not _usable(body):
+                return None
+        try:
+            found = self.hand_on_body(body)
         except InitError:
             return None
+        if current is not None:
+            sides = ("right", "left") if self.hand == "any" else (self.hand,)
+            p = self.mount.to_robot(current)[None]
+            now = max(float(np.where(ok, sc, -np.inf)[0]) for ok, sc in (self._arm_score(body, p, s) for s in sides))
+            new = max(float(self._arm_score(body, found[None], s)[1][0]) for s in sides)
+            if new < now + self.better_by_m:
+                return None
+        return self.mount.to_camera(found)
+
+    def hand_on_body(self, body) -> np.ndarray:
+        """The hand on a tracked body (robot frame, m): of the person's points within an arm's
+        reach of the hand side's shoulder that are neither torso nor legs, the one farthest from
+        that shoulder (the end of the arm), averaged over ``tip_radius_m``. Torso, hips and
+        thighs are what lies within ``core_radius_m`` of the body's vertical axis (a horizontal
+        distance: the heading is only known to some 30 degrees)."""
+        pts = body.points[body.mask]
+        best = None
+        for side in ("right", "left") if self.hand == "any" else (self.hand,):
+            ok, score = self._arm_score(body, pts, side)
+            if ok.sum() < 3:
+                continue
+            k = int(np.argmax(np.where(ok, score, -np.inf)))
+            if best is None or score[k] > best[0]:
+                best = (score[k], pts[ok], pts[k])
+        if best is None:
+            raise InitError(f"no {self.hand} hand in view: no arm reaches out of the tracked body")
+        _, arm, tip = best
+        return arm[np.sum((arm - tip) ** 2, axis=1) < self.tip_radius_m**2].mean(axis=0)
+
+    def _arm_score(self, body, pts: np.ndarray, side: str, slack_m: float = 0.0,
+                   reach_slack_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(where a hand on ``side`` may be, how much like the end of that arm) for robot-frame
+        points: within reach of the shoulder, outside the body's core, not the other arm (on
+        this side, or well in front: a hand reaching across the body); the score grows with the
+        distance from the shoulder and, twice as fast, from the body's axis. ``slack_m`` widens
+        every limit, ``reach_slack_m`` the reach (a tracked hand is judged more leniently than a
+        candidate is chosen)."""
+        rel = pts - body.chest
+        lateral = rel @ body.right * (1.0 if side == "right" else -1.0)
+        ahead = rel[:, :2] @ body.heading
+        radius = np.hypot(rel[:, 0], rel[:, 1])
+        shoulder = body.right_shoulder if side == "right" else body.left_shoulder
+        d = np.linalg.norm(pts - shoulder, axis=1)
+        # reaching across the body: in front of the chest, not out at the other side
+        across = (ahead > 0.3 - slack_m) & (rel[:, 2] > -0.3 - slack_m) & (lateral > -0.25 - slack_m)
+        ok = ((radius >= self.core_radius_m - slack_m) & ((lateral > -0.1 - slack_m) | across)
+              & (d >= self.min_reach_m - slack_m) & (d <= self.arm_reach_m + reach_slack_m) & (pts[:, 2] >= shoulder[2] - self.hang_m - slack_m))
+        return ok, d + self.axis_weight * radius
+
+    def implausible(self, position_cam: np.ndarray, body) -> str:
+        """Why a tracked hand (camera frame) cannot be the hand of the tracked body ("" if it
+        can): out of the arm's reach, inside the torso or the legs, or below the hanging hand.
+        Only for a tracked body; a fixed-pixel or slow initializer says nothing."""
+        if not _usable(body):
+            return ""
+        p = self.mount.to_robot(position_cam)[None]
+        sides = ("right", "left") if self.hand == "any" else (self.hand,)
+        if any(self._arm_score(body, p, side, self.slack_m, self.reach_slack_m)[0][0] for side in sides):
+            return ""
+        return f"the tracked point cannot be the {self.hand} hand of the tracked body"
 
     def _tip(self, frame: Frame, strict: bool) -> np.ndarray:
         """The hand: see the class docstring. ``strict``: only a hand on the ``hand`` side."""
@@ -206,7 +320,8 @@ class DepthInitializer(Initializer):
         sticks_out = mask & (((np.abs(side) > self.lateral_m) & (h < self.chest_band_m[0])) | forward)
         # an arm is small: a table or a chair joined to the person sticks out more than any arm
         n, labels, _, _ = cv2.connectedComponentsWithStats(sticks_out.view(np.uint8), connectivity=8)
-        k, intr = self.stride, frame.intrinsics
+        intr = frame.intrinsics
+        k = self._k(intr)
         area_m2 = np.bincount(labels.ravel(), weights=(z * z).ravel(), minlength=n) * (k * k / (intr.fx * intr.fy))
         limbs = area_m2 <= self.max_limb_m2
         limbs[0] = False  # the background label
@@ -248,7 +363,7 @@ class PixelInitializer(Initializer):
     def __init__(self, u: int, v: int) -> None:
         self.u, self.v = int(u), int(v)
 
-    def detect(self, frame: Frame) -> np.ndarray:
+    def detect(self, frame: Frame, body=None) -> np.ndarray:
         intr = frame.intrinsics
         if not (0 <= self.u < intr.width and 0 <= self.v < intr.height):
             raise InitError(f"init pixel ({self.u},{self.v}) is outside the {intr.width}x{intr.height} depth image")
@@ -265,15 +380,21 @@ class AsyncInitializer(Initializer):
         self.inner = inner
         self.name = f"async({inner.name})"
 
-    def detect(self, frame: Frame) -> np.ndarray:
-        return self.inner.detect(frame)
+    def detect(self, frame: Frame, body=None) -> np.ndarray:
+        return self.inner.detect(frame, body)
 
-    def begin(self, frame: Frame) -> InitJob:
+    def reanchor(self, frame: Frame, body=None, current=None) -> np.ndarray | None:
+        return self.inner.reanchor(frame, body, current)
+
+    def implausible(self, position_cam: np.ndarray, body=None) -> str:
+        return self.inner.implausible(position_cam, body)
+
+    def begin(self, frame: Frame, body=None) -> InitJob:
         job = InitJob(frame)
 
         def work():
             try:
-                job.finish(position=self.inner.detect(frame))
+                job.finish(position=self.inner.detect(frame, body))
             except InitError as exc:
                 job.finish(error=exc)
             except Exception as exc:  # a detector bug must not hang the tracker
@@ -281,6 +402,17 @@ class AsyncInitializer(Initializer):
 
         threading.Thread(target=work, name="otpviz-init", daemon=True).start()
         return job
+
+
+def _standing(body) -> bool:
+    """Whether the tracked person stands (about) still."""
+    return body.velocity is not None and float(np.hypot(body.velocity[0], body.velocity[1])) < 0.3
+
+
+def _usable(body) -> bool:
+    """Whether a body estimate has what :meth:`DepthInitializer.hand_on_body` needs: a chest
+    measured in this frame (a predicted one, for a torso cut by the image edge, is too rough)."""
+    return body is not None and body.status.value == "tracked" and body.mask is not None and body.heading is not None
 
 
 def _within(a: np.ndarray, lohi: tuple[float, float]) -> np.ndarray:

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from otpviz.geometry import CameraMount
+from otpviz.geometry import project
+from otpviz.tracking.body import BodyEstimate, BodyStatus
 from otpviz.tracking.hand import TrackerConfig, TrackingFailure, check_depth, locate_hand
 from otpviz.tracking.init import DepthInitializer, InitError, Initializer, InitJob
 from otpviz.types import Frame, HandObservation, TrackStatus
@@ -62,7 +64,7 @@ class HandTracker:
         self.initializer = initializer or DepthInitializer(mount)
         self.clock = clock
         self.stats = TrackerStats()
-        self._buffer: deque[Frame] = deque()
+        self._buffer: deque[tuple[Frame, BodyEstimate | None]] = deque()
         self._buffer_frames = buffer_frames
         self._job: InitJob | None = None
         self._prev: np.ndarray | None = None  # camera frame
@@ -72,8 +74,12 @@ class HandTracker:
         self._last_t = -math.inf
         self._was_lost = False
         self._pending_events: list[str] = []
+        self._body: BodyEstimate | None = None  # the body on the frame being tracked
 
-    def process(self, frame: Frame) -> list[HandObservation]:
+    def process(self, frame: Frame, body: BodyEstimate | None = None) -> list[HandObservation]:
+        """Track ``frame``; ``body`` is the body tracker's estimate on the same frame, if any:
+        it travels with the frame through the catch-up buffer to the initializer and into the
+        observation."""
         self.stats.frames += 1
         if (self._last_number is not None and frame.frame_number <= self._last_number) or frame.timestamp_s <= self._last_t:
             self.stats.skipped += 1
@@ -85,7 +91,7 @@ class HandTracker:
             self.stats.dropped += 1
             if "buffer_overflow" not in self._pending_events:
                 self._pending_events.append("buffer_overflow")
-        self._buffer.append(frame)
+        self._buffer.append((frame, body))
         return self._pump()
 
     def flush(self, timeout_s: float = 10.0) -> list[HandObservation]:
@@ -114,13 +120,15 @@ class HandTracker:
                 continue
             if not self._buffer:
                 break
-            frame = self._buffer.popleft()
+            frame, body = self._buffer.popleft()
+            self._body = body
             bad = self._check(frame)
             if bad is not None:
                 out.append(bad)
             elif self._prev is None:
                 self.stats.initializations += 1
-                self._job = self.initializer.begin(frame)
+                self._job = self.initializer.begin(frame, body)
+                self._job.body = body
             else:
                 out.append(self._track(frame))
         return out
@@ -131,7 +139,7 @@ class HandTracker:
         if self.reanchor_frames == 0 or self._since_anchor < self.reanchor_frames:
             return None
         self._since_anchor = 0
-        found = self.initializer.reanchor(frame)
+        found = self.initializer.reanchor(frame, self._body, self._prev)
         return found if found is not None and np.linalg.norm(found - self._prev) > self.reanchor_m else None
 
     def _check(self, frame: Frame) -> HandObservation | None:
@@ -144,6 +152,7 @@ class HandTracker:
 
     def _finish_init(self, job: InitJob) -> HandObservation:
         frame, started = job.frame, self.clock()
+        self._body = job.body
         try:
             start = job.result()
         except InitError as exc:
@@ -157,6 +166,9 @@ class HandTracker:
             est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, start_m, self.config)
         except TrackingFailure as exc:
             return self._lost(frame, started, f"{failure}: {exc}")
+        why = self.initializer.implausible(est.position, self._body)
+        if why:  # what the initializer found is not a hand at the end of an arm either
+            return self._lost(frame, started, f"{failure}: {why}")
         self._was_lost = False
         self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, None
         return self._observe(frame, TrackStatus.INITIALIZED, started, est=est, events=(event,))
@@ -177,9 +189,34 @@ class HandTracker:
                 raise TrackingFailure(f"hand jumped {jump:.2f} m in {dt * 1000:.0f} ms ({jump / dt:.1f} m/s)")
         except TrackingFailure as exc:
             return self._lost(frame, started, str(exc))
+        why = self._leaving_view(frame, est.position)
+        if why:
+            return self._lost(frame, started, why)
+        why = self.initializer.implausible(est.position, self._body)
+        if why:  # drifted onto the torso or a leg: look for the hand on the body again
+            self._since_anchor = 0
+            found = self.initializer.reanchor(frame, self._body)
+            if found is None:
+                return self._lost(frame, started, why)
+            return self._restart(frame, started, found, "reanchored", "re-anchoring failed")
         velocity = (est.position - self._prev) / dt
         self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, velocity
         return self._observe(frame, TrackStatus.TRACKING, started, est=est, velocity=velocity)
+
+    def _leaving_view(self, frame: Frame, position: np.ndarray) -> str:
+        """Why a hand at ``position`` (camera frame) is taken for gone ("" if it is not): the
+        person left the view, or their torso is leaving it and the hand is at the image's edge
+        (what is tracked there is the stump of an arm cut by the edge)."""
+        body = self._body
+        if body is None or body.status is BodyStatus.TRACKED:
+            return ""
+        if body.status is BodyStatus.LOST:
+            return f"the person is out of view ({body.reason})"
+        uv = project(frame.intrinsics, position)
+        intr, m = frame.intrinsics, self.config.edge_margin_px
+        if uv is None or not (m <= uv[0] < intr.width - m and m <= uv[1] < intr.height - m):
+            return "the hand is leaving the view with the person"
+        return ""
 
     def _lost(self, frame: Frame, started: float, reason: str) -> HandObservation:
         self.stats.lost += 1
@@ -201,6 +238,8 @@ class HandTracker:
             events=events,
             reason=reason,
             frame=frame,
+            body=self._body,
+            body_robot=None if self._body is None else self._body.chest,
         )
         if est is not None:
             obs.position, obs.seed, obs.approx = est.position, est.seed, est.approx

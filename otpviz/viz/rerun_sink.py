@@ -24,10 +24,12 @@ def _rgb(*c: int) -> np.ndarray:
 
 GREEN, RED, GREY = _rgb(40, 200, 70), _rgb(230, 50, 40), _rgb(150, 150, 150)
 OTP_COLORS = {"static": _rgb(80, 140, 255), "dynamic": _rgb(255, 170, 0), "integrated": _rgb(255, 255, 255)}
+BODY, BODY_POINTS = _rgb(200, 120, 255), _rgb(120, 90, 150)
 REGION, BOUNDARY, SEED, APPROX, HAND, TRAIL, TRUTH = (
     _rgb(90, 170, 255), _rgb(255, 220, 0), _rgb(0, 255, 255), _rgb(255, 120, 0), _rgb(255, 255, 255), _rgb(200, 200, 200), _rgb(0, 255, 0))
 _NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to draw this frame
 REGION_MAX_POINTS = 1500
+BODY_MAX_POINTS = 800
 TRAIL_FRAMES = 45
 
 
@@ -61,6 +63,7 @@ class RerunSink:
         self._trail: list[np.ndarray] = []
         self._info = info
         self._peak_logged: set[str] = set()
+        self._body_status = None
 
     # -- static ------------------------------------------------------------------------------
 
@@ -118,6 +121,7 @@ class RerunSink:
         else:
             rec.disable_timeline("reach")
         self._log_images(sf)
+        self._log_body(sf)
         self._log_hand(sf)
         for name in self.configs:
             self._log_config(sf, name)
@@ -145,6 +149,10 @@ class RerunSink:
             "world/hand/approx": (APPROX, 0.012, "x_approx"),
             "world/hand/position": (HAND, 0.02, "hand"),
             "world/hand/truth": (TRUTH, 0.01, "true hand"),
+            "world/body/chest": (BODY, 0.03, "chest"),
+            "world/body/shoulders": (BODY, 0.02, None),
+            "world/body/points": (BODY_POINTS, 0.004, None),
+            "world/body/truth": (TRUTH, 0.015, "true chest"),
         }
         for name in self.configs:
             for kind in ("static", "dynamic", "integrated"):
@@ -152,12 +160,38 @@ class RerunSink:
         for path, (color, radius, label) in styles.items():
             rec.log(path, rr.Points3D.from_fields(colors=color, radii=radius, labels=label, show_labels=False), static=True)
         rec.log("world/hand/trail", rr.LineStrips3D.from_fields(colors=TRAIL, radii=0.003), static=True)
+        rec.log("world/body/heading", rr.Arrows3D.from_fields(colors=BODY, radii=0.01, labels="heading",
+                                                              show_labels=False), static=True)
         if sf.reference_otp is not None:
             for name in self.configs:
                 for label, half in BOXES:
                     rec.log(f"world/otp/{self._part[name]}/box/{label}", rr.Boxes3D.from_fields(
                         centers=[sf.reference_otp], half_sizes=[half], radii=0.004 if label == "coarse" else 0.006,
                         show_labels=False), static=True)
+
+    def _log_body(self, sf: SessionFrame) -> None:
+        """The body track: chest, shoulders, heading, the person's (thinned) grid points."""
+        rec, body = self.rec, sf.observation.body
+        if sf.chest_truth is not None:
+            rec.log("world/body/truth", rr.Points3D.from_fields(positions=sf.chest_truth[None]))
+        if body is None:
+            return
+        if body.chest is None:
+            for path in ("chest", "shoulders", "points"):
+                rec.log(f"world/body/{path}", rr.Points3D.from_fields(positions=_NONE))
+            rec.log("world/body/heading", rr.Arrows3D.from_fields(vectors=_NONE, origins=_NONE))
+        else:
+            pts = body.points[body.mask]
+            rec.log("world/body/chest", rr.Points3D.from_fields(positions=body.chest[None]))
+            rec.log("world/body/shoulders", rr.Points3D.from_fields(positions=np.stack([body.left_shoulder, body.right_shoulder])))
+            rec.log("world/body/points", rr.Points3D.from_fields(positions=pts[:: max(1, len(pts) // BODY_MAX_POINTS)]))
+            rec.log("world/body/heading", rr.Arrows3D.from_fields(
+                origins=body.chest[None], vectors=np.array([[*(0.4 * body.heading), 0.0]])))
+        if body.status is not self._body_status:
+            self._body_status = body.status
+            rec.log("events", rr.TextLog(f"frame {sf.observation.frame_number}: body {body.status.value}"
+                                         + (f" ({body.reason})" if body.reason else ""),
+                                         level=rr.TextLogLevel.INFO))
 
     def _log_hand(self, sf: SessionFrame) -> None:
         rec, obs = self.rec, sf.observation

@@ -1,0 +1,307 @@
+"""A body tracker on depth: the person as one blob of a coarse depth grid, followed from frame
+to frame, and their chest, height, heading and shoulders in the robot frame.
+
+Per frame, on every ``stride``-th pixel: deproject into the robot frame, keep what lies inside the
+interaction volume above the floor, cut the grid at depth jumps, label the blobs and take the one
+the track predicts (nearest to the predicted chest; the tallest big blob only when the track
+starts). The chest is the torso band's median (a reaching arm is a minority of its points) pushed
+back by the torso's depth, at a fixed share of the person's height. The height is learnt while the
+head is in view and kept when a close person's head leaves the image. Where the torso is cut by the
+edge of the image the chest is predicted from the track instead. Heading is the walking direction
+and the direction to the robot (people walking past face it partly); standing people face the
+robot.
+
+Robot frame throughout: meters, z up, y from the robot towards the human; times in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from enum import Enum
+
+import cv2
+import numpy as np
+
+from otpviz.geometry import CameraMount, Intrinsics, ray_table
+from otpviz.tracking.hand import depth_to_meters
+
+
+class BodyStatus(str, Enum):
+    TRACKED = "tracked"  # the chest is measured in this frame
+    PREDICTED = "predicted"  # the torso is cut by the image edge: the chest is the track's prediction
+    LOST = "lost"  # no person in view
+
+
+@dataclass(frozen=True)
+class BodyConfig:
+    """Body tracker parameters; lengths in m, speeds in m/s, times in s."""
+
+    x_m: tuple[float, float] = (-2.5, 2.5)  # where a person can be, robot frame
+    y_m: tuple[float, float] = (0.15, 4.5)
+    z_m: tuple[float, float] = (0.25, 2.3)  # above floor noise, below the ceiling
+    grid_width_px: int = 106  # the coarse grid is about this wide (stride 4 at 424x240, 6 at 640x480)
+    edge_m: float = 0.6  # a depth jump larger than this between grid neighbours separates blobs
+    min_area_m2: float = 0.08  # a person's blob covers at least this much (a head and shoulders)
+    max_jump_m: float = 0.6  # the tracked blob's chest lies this close to the prediction
+    #: "height" is the 99th percentile of the person's heights (the top of the head, less its
+    #: noisy edge); the BODY_34 joints as shares of it, measured on dev renders:
+    chest_ratio: float = 0.80  # the chest joint
+    band: tuple[float, float] = (0.68, 0.86)  # the torso band the chest is measured on
+    shoulder_ratio: float = 0.905  # the shoulders
+    shoulder_half_width: float = 0.105  # half the shoulder width
+    torso_depth_m: float = 0.16  # the chest's axis lies this far behind the torso's visible surface
+    arm_radius_m: float = 0.12  # band points this close to a reaching arm (shoulder to hand) are not torso
+    reach_ahead_m: float = 0.25  # a hand this far in front of the chest reaches out
+    still_mps: float = 0.3  # a person slower than this stands still
+    default_height_m: float = 1.6  # until the head has been seen (dev renders: a median 1.57)
+    velocity_window_s: float = 0.5  # chest velocity: least-squares slope over this span
+    heading_speed_mps: float = 0.6  # from this walking speed on, the heading leans on the walking direction
+    max_predict_s: float = 1.0  # a cut torso is predicted at most this long
+
+    def __post_init__(self) -> None:
+        ok = (
+            self.x_m[0] < self.x_m[1] and self.y_m[0] < self.y_m[1] and 0.0 <= self.z_m[0] < self.z_m[1]
+            and 16 <= self.grid_width_px <= 4096 and 0.01 <= self.edge_m <= 5.0 and 0.0 < self.min_area_m2 < 5.0
+            and 0.05 <= self.max_jump_m <= 5.0 and 0.3 < self.chest_ratio < 1.0 and 0.0 < self.band[0] < self.band[1] < 1.0
+            and 0.0 <= self.torso_depth_m <= 0.5 and 0.5 <= self.default_height_m <= 2.5 and self.velocity_window_s > 0
+        )
+        if not ok:
+            raise ValueError("body config: absurd parameter value")
+
+
+@dataclass
+class BodyEstimate:
+    """The person in one frame, robot frame (m, m/s). ``mask`` marks the person's pixels on the
+    coarse grid of every ``stride``-th pixel, whose robot-frame points are ``points``."""
+
+    t: float
+    status: BodyStatus
+    chest: np.ndarray | None = None
+    velocity: np.ndarray | None = None  # of the chest, horizontal (z = 0)
+    heading: np.ndarray | None = None  # unit horizontal vector the person faces
+    height_m: float | None = None
+    left_shoulder: np.ndarray | None = None
+    right_shoulder: np.ndarray | None = None
+    stride: int = 1
+    mask: np.ndarray | None = field(default=None, repr=False)  # (H/stride, W/stride) bool
+    points: np.ndarray | None = field(default=None, repr=False)  # (H/stride, W/stride, 3)
+    depth: np.ndarray | None = field(default=None, repr=False)  # (H/stride, W/stride) camera z, m
+    processing_ms: float = 0.0
+    reason: str = ""
+
+    @property
+    def right(self) -> np.ndarray | None:
+        """The person's right, a unit horizontal vector (heading x up)."""
+        return None if self.heading is None else np.array([self.heading[1], -self.heading[0], 0.0])
+
+
+class BodyTracker:
+    """``update(frame)`` gives a :class:`BodyEstimate` for every depth frame."""
+
+    def __init__(self, mount: CameraMount | None = None, config: BodyConfig | None = None, robot_m=None,
+                 chest_height_m: float | None = None) -> None:
+        """``robot_m``: the robot's chest (default: the camera); ``chest_height_m``: the person's
+        chest height if known (a sidecar's initial human position), which places the chest and
+        shoulders until the head has been seen."""
+        self.mount = mount or CameraMount()
+        self.config = config or BodyConfig()
+        self._default_height = self.config.default_height_m if chest_height_m is None else chest_height_m / self.config.chest_ratio
+        self.robot = np.asarray(self.mount.position_m if robot_m is None else robot_m, dtype=float)
+        self._origin = np.asarray(self.mount.position_m, np.float32)  # float32: the grid stays float32
+        self._rays = self._rays_for = None
+        self._heights: deque[float] = deque(maxlen=30)
+        self._height = 0.0  # the median of _heights
+        self._chests: deque[tuple[float, float, float, float]] = deque()
+        self._last: BodyEstimate | None = None
+        self._measured_t = -math.inf
+
+    # -- per frame ---------------------------------------------------------------------------
+
+    def update(self, depth: np.ndarray, depth_scale: float, intr: Intrinsics, t: float, hand_m=None) -> BodyEstimate:
+        """The body on one depth frame (device time ``t``, s); ``hand_m`` is where the hand was
+        last seen (robot frame), if it is tracked, so that its arm is not taken for torso."""
+        import time
+
+        started = time.perf_counter()
+        est = self._estimate(depth, depth_scale, intr, float(t), hand_m)
+        est.processing_ms = (time.perf_counter() - started) * 1000.0
+        self._last = est
+        return est
+
+    def _estimate(self, depth, depth_scale, intr, t, hand_m=None) -> BodyEstimate:
+        cfg = self.config
+        k = self.stride(intr)
+        z = block_min_depth(depth, depth_scale, k)
+        pts = self._robot_rays(intr) * z[..., None] + self._origin
+        inside = (z > 0) & _within(pts[..., 0], cfg.x_m) & _within(pts[..., 1], cfg.y_m) & _within(pts[..., 2], cfg.z_m)
+        jump = np.zeros_like(inside)
+        jump[:, 1:] |= np.abs(np.diff(z, axis=1)) > cfg.edge_m
+        jump[1:, :] |= np.abs(np.diff(z, axis=0)) > cfg.edge_m
+        n, labels, stats, _ = cv2.connectedComponentsWithStats((inside & ~jump).view(np.uint8), connectivity=4)
+        lost = BodyEstimate(t=t, status=BodyStatus.LOST, stride=k, points=pts, depth=z)
+        if n <= 1:
+            return self._lose(lost, "no person in view: nothing inside the interaction volume")
+        # area in m² at each pixel's depth: a person far away has few pixels
+        area = np.bincount(labels.ravel(), weights=(z * z).ravel(), minlength=n) * (k * k / (intr.fx * intr.fy))
+        big = [j for j in range(1, n) if area[j] >= cfg.min_area_m2]
+        if not big:
+            return self._lose(lost, f"no person in view: the largest blob covers {area[1:].max():.3f} m²")
+        label = self._pick(big, labels, pts, stats)
+        if label is None:
+            return self._lose(lost, "the tracked person left: no blob near where they were going")
+        mask = labels == label
+        body = pts[mask]
+        x0, y0, w, h = (int(stats[label, c]) for c in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        head_cut = y0 == 0
+        if not head_cut:
+            zs = body[:, 2]
+            self._heights.append(float(np.partition(zs, int(0.99 * (len(zs) - 1)))[int(0.99 * (len(zs) - 1))]))
+            self._height = float(np.median(self._heights))
+        height = self._height if self._heights else self._default_height
+        band = (body[:, 2] >= cfg.band[0] * height) & (body[:, 2] <= cfg.band[1] * height)
+        predicted = self._predict(t)
+        last = self._last
+        reaching = hand_m is not None and last is not None and last.chest is not None and self._reaching(last, hand_m)
+        if reaching:
+            # an arm reaching out across the band is not torso: leave out what lies near the
+            # segment from the shoulder to where the hand was last seen (a hanging arm stays:
+            # it is always there, and the torso's depth offset allows for it)
+            arm = _near_segment(body, last.right_shoulder, np.asarray(hand_m, float), cfg.arm_radius_m)
+            if (band & ~arm).sum() >= 8:
+                band &= ~arm
+        est = BodyEstimate(t=t, status=BodyStatus.TRACKED, height_m=height, stride=k, mask=mask, points=pts, depth=z)
+        cut_side = x0 == 0 or x0 + w >= mask.shape[1]
+        if band.sum() < 8 or (cut_side and self._torso_cut(mask, pts, height)):
+            chest = predicted
+            if chest is None:
+                return self._lose(lost, "the person's torso is not in view")
+            est.status, est.reason = BodyStatus.PREDICTED, "the torso is cut by the edge of the image"
+        else:
+            front = np.median(body[band], axis=0)
+            ray = front[:2] - np.asarray(self.mount.position_m[:2])
+            chest = np.array([*(front[:2] + cfg.torso_depth_m * ray / max(np.linalg.norm(ray), 1e-6)), cfg.chest_ratio * height])
+            if reaching and predicted is not None and float(np.hypot(*last.velocity[:2])) < cfg.still_mps:
+                # a person standing still while reaching stays where they are: the arm in front
+                # hides part of the torso and would pull its median sideways
+                chest[:2] = predicted[:2]
+            self._measured_t = t
+        self._push(t, chest)
+        est.chest = chest
+        est.velocity = self._velocity()
+        est.heading = self._update_heading(chest, est.velocity)
+        right = est.right
+        up = cfg.shoulder_ratio * height - chest[2]
+        half = cfg.shoulder_half_width * height
+        est.right_shoulder = chest + right * half + [0.0, 0.0, up]
+        est.left_shoulder = chest - right * half + [0.0, 0.0, up]
+        return est
+
+    # -- pieces ------------------------------------------------------------------------------
+
+    def stride(self, intr: Intrinsics) -> int:
+        return max(1, int(round(intr.width / self.config.grid_width_px)))
+
+    def _robot_rays(self, intr: Intrinsics) -> np.ndarray:
+        """(H/k, W/k, 3) robot-frame ray of each grid pixel, scaled so depth z along it is the
+        robot-frame offset from the camera (one matmul per camera)."""
+        if self._rays_for != intr:
+            k = self.stride(intr)
+            rays = ray_table(intr)[k // 2 :: k, k // 2 :: k][: intr.height // k, : intr.width // k]
+            cam = np.concatenate([rays, np.ones(rays.shape[:2] + (1,), np.float32)], axis=-1)
+            self._rays, self._rays_for = (cam @ self.mount.rotation.T).astype(np.float32), intr
+        return self._rays
+
+    def _pick(self, big: list[int], labels: np.ndarray, pts: np.ndarray, stats) -> int | None:
+        """The tracked person's blob: nearest the predicted chest; at the start, the tallest."""
+        predicted = self._predict(self._last.t + 1e-3) if self._last is not None and self._chests else None
+        best, best_score = None, math.inf
+        for j in big:
+            zs = pts[..., 2][labels == j]
+            if predicted is None:
+                score = -float(zs.max() - zs.min())  # a table top can have more pixels than a person
+            else:
+                xy = pts[..., :2][labels == j]
+                score = float(np.min(np.sum((xy[:: max(1, len(xy) // 200)] - predicted[:2]) ** 2, axis=1)))
+                if score > self.config.max_jump_m**2:
+                    continue
+            if score < best_score:
+                best, best_score = j, score
+        return best
+
+    def _reaching(self, last: BodyEstimate, hand_m) -> bool:
+        """Whether the hand reaches out in front of the body (robot frame, horizontal)."""
+        ahead = float((np.asarray(hand_m, float) - last.chest)[:2] @ last.heading)
+        return ahead > self.config.reach_ahead_m
+
+    def _torso_cut(self, mask: np.ndarray, pts: np.ndarray, height: float) -> bool:
+        """Whether the torso band's pixels touch the left or right edge of the image."""
+        zs = pts[..., 2]
+        band = mask & (zs >= self.config.band[0] * height) & (zs <= self.config.band[1] * height)
+        return bool(band[:, 0].any() or band[:, -1].any())
+
+    def _predict(self, t: float) -> np.ndarray | None:
+        """The chest at ``t`` from the track (constant velocity), if measured recently."""
+        if not self._chests or t - self._measured_t > self.config.max_predict_s:
+            return None
+        t_last, *last = self._chests[-1]
+        v = self._velocity()
+        return np.asarray(last) + v * (t - t_last)
+
+    def _push(self, t: float, chest: np.ndarray) -> None:
+        self._chests.append((t, *chest.tolist()))
+        while self._chests[0][0] < t - self.config.velocity_window_s:
+            self._chests.popleft()
+
+    def _velocity(self) -> np.ndarray:
+        from otpviz.prediction.otp import least_squares_velocity
+
+        v = least_squares_velocity(self._chests)
+        v[2] = 0.0
+        return v
+
+    def _update_heading(self, chest: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Between the walking direction and the direction to the robot, the walking direction
+        weighted twice once the person walks at ``heading_speed_mps`` (dev skeletons, against
+        the shoulders' facing: median 11 degrees off, 95 % within 31; the walking direction
+        alone: 13 and 40; facing the robot alone: 31 and 85)."""
+        to_robot = self.robot[:2] - chest[:2]
+        to_robot /= max(float(np.linalg.norm(to_robot)), 1e-6)
+        speed = float(np.hypot(velocity[0], velocity[1]))
+        walk = 2.0 * min(speed / self.config.heading_speed_mps, 1.0) * velocity[:2] / max(speed, 1e-6)
+        h = walk + to_robot
+        return h / max(float(np.linalg.norm(h)), 1e-6)
+
+    def _lose(self, est: BodyEstimate, reason: str) -> BodyEstimate:
+        est.reason = reason
+        self._chests.clear()
+        return est
+
+
+def _near_segment(pts: np.ndarray, a: np.ndarray, b: np.ndarray, radius_m: float) -> np.ndarray:
+    """Which of the points (N, 3) lie within ``radius_m`` of the segment from ``a`` to ``b``."""
+    ab = b - a
+    s = np.clip((pts - a) @ ab / max(float(ab @ ab), 1e-9), 0.0, 1.0)
+    return np.sum((pts - a - s[:, None] * ab) ** 2, axis=1) < radius_m**2
+
+
+def block_min_depth(depth: np.ndarray, depth_scale: float, k: int) -> np.ndarray:
+    """(H/k, W/k) camera depth (m, 0 = none): the nearest valid depth of each k x k block. The
+    nearest, not a sample: a forearm 2-3 blocks wide stays whole, where every k-th pixel would
+    break it at the holes along its edges."""
+    h, w = depth.shape[0] // k, depth.shape[1] // k
+    if depth.dtype == np.uint16:
+        # in units minus one, "no data" (0) wraps to the largest value, so a minimum filter
+        # skips it; plus one wraps it back to 0
+        near = cv2.erode(depth - np.uint16(1), np.ones((k, k), np.uint8), anchor=(0, 0))[: h * k : k, : w * k : k] + np.uint16(1)
+        return near.astype(np.float32) * np.float32(depth_scale)
+    z = depth_to_meters(depth, depth_scale)
+    z[z <= 0] = np.inf
+    z = cv2.erode(z, np.ones((k, k), np.uint8), anchor=(0, 0))[: h * k : k, : w * k : k]
+    z[~np.isfinite(z)] = 0.0
+    return z
+
+
+def _within(a: np.ndarray, lohi: tuple[float, float]) -> np.ndarray:
+    return (a >= lohi[0]) & (a <= lohi[1])
