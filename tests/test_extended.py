@@ -162,3 +162,35 @@ def test_beats_the_paper_on_held_out_real_handovers(dev_set):
     assert ext["end_10cm"] >= paper["end_10cm"] + 0.2
     for lead in ("0.2", "0.5"):
         assert ext["lead"][lead]["in_15cm"] >= paper["lead"][lead]["in_15cm"] + 0.2
+
+
+def walk_stop_reach():
+    """The paper's setting with a tracked chest: a person walks up (about 1 m/s), stops, waits,
+    then reaches (scenario ``normal``: hand and chest of the rendered skeleton)."""
+    from otpviz.evaluation.datasets import Motion
+    from otpviz.sources import body as B
+    from otpviz.sources.synthetic import hand_center
+
+    sc = B.SCENARIOS["normal"]
+    t, joints, _ = B.scenario_skeletons(sc, 30.0)
+    hand = np.array([hand_center(j) for j in joints])
+    k = int(np.searchsorted(t, sc.transfer_s - 1e-6))
+    robot = np.array([0.0, 0.0, 1.1])
+    return sc, Motion("walk_stop_reach", t, hand, robot, joints[0, B.CHEST], hand[k], sc.transfer_s, chest=joints[:, B.CHEST])
+
+
+def test_a_walker_is_walking_and_a_person_who_stops_to_reach_is_standing():
+    """The walker/stander decision on both kinds of motion: on the fly, the walking prior and
+    no reach model; walk, stop and reach, the reach model from the reach's onset after the stop
+    (not the walking prior, and no end while slowing down to stop)."""
+    walker = walking_take()
+    steps = run(walker)
+    assert all(s.ts is None for s in steps)  # never the standing person's reach model
+    assert steps[-1].phase is Phase.ENDED
+    sc, stander = walk_stop_reach()
+    steps = run(stander)
+    onset = next(s.ts for s in steps if s.ts is not None)
+    assert sc.walk_s < onset < sc.reach_start_s + 0.3  # the reach model takes over at the reach, after the stop
+    ends = [s.t for s in steps if s.phase is Phase.ENDED]
+    assert ends and ends[0] > sc.reach_start_s + 0.5  # not ended while slowing down to stop
+    assert np.linalg.norm(final(steps) - stander.reference_otp) < 0.10

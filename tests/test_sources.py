@@ -295,3 +295,42 @@ def test_synth_cli_errors(tmp_path):
     ]:
         proc = run(*args)
         assert proc.returncode != 0 and msg in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.slow
+def test_a_dev_render_end_to_end(dev_set, tmp_path, otpviz):
+    """A real approach motion rendered, then depth -> body and hand trackers -> extended, scored
+    against the render's ground truth (hand, its visibility, chest) and the dataset's OTP."""
+    out = tmp_path / "m0.db3"
+    proc = otpviz("synth", "--motion", dev_set / "motion_normal_0_skeleton.npz", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert len(meta["hand_visible"]) == len(meta["chest_truth"]) == meta["n_frames"]
+    proc = otpviz("eval", out, "-c", "extended", "--json", tmp_path / "e.json")
+    assert proc.returncode == 0, proc.stderr
+    assert "hand in view:" in proc.stdout and "chest: error median" in proc.stdout
+    result = json.loads((tmp_path / "e.json").read_text())
+    tr = result["tracking"]
+    assert tr["visible_frames"] > 60 and tr["lost_visible_frames"] <= 0.12 * tr["visible_frames"]
+    assert tr["reach_frames"] == 30 and tr["reach_lost_frames"] <= 3
+    assert tr["reach_error_median_m"] < 0.03 and tr["body_error_median_m"] < 0.07
+    ext = result["configs"]["extended"]
+    assert ext["end_15cm"] == 1.0 and ext["lead"]["0.2"]["in_15cm"] == 1.0
+
+
+def test_per_frame_ground_truth_in_sidecars(tmp_path):
+    rec = tmp_path / "r.db3"
+    rec.write_bytes(b"x")
+    base = {"robot_position": [0, 0, 1.1], "human_initial_position": [0, 2, 1.3], "reference_otp": [0, 1, 1],
+            "transfer_time": 1.0, "camera": {"position_m": [0, 0, 1.1], "tilt_deg": 5.0},
+            "hand_truth": [[0.0, 0, 1.5, 0.9], [0.0333, 0, 1.4, 0.9]], "chest_truth": [[0.0, 0, 2, 1.3], [0.0333, 0, 1.9, 1.3]]}
+    rec.with_suffix(".json").write_text(json.dumps(dict(base, hand_visible=[True, False])))
+    ann = read_annotation(rec)
+    assert ann.visible_at(0.0) is True and ann.visible_at(0.0333) is False and ann.visible_at(5.0) is None
+    np.testing.assert_allclose(ann.chest_at(0.0333), [0, 1.9, 1.3])
+    assert ann.chest_at(0.5) is None
+    for bad in (dict(base, hand_visible=[True]), dict(base, hand_visible=[1, 0]),
+                dict(base, chest_truth=[[0.1, 0, 0, 0], [0.0, 0, 0, 0]])):
+        rec.with_suffix(".json").write_text(json.dumps(bad))
+        with pytest.raises(DataError, match="r.json"):
+            read_annotation(rec)

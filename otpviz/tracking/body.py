@@ -30,7 +30,7 @@ from otpviz.tracking.hand import depth_to_meters
 
 class BodyStatus(str, Enum):
     TRACKED = "tracked"  # the chest is measured in this frame
-    PREDICTED = "predicted"  # the torso is cut by the image edge: the chest is the track's prediction
+    PARTIAL = "partial"  # the torso is cut by the image's edge: the chest is the track's prediction
     LOST = "lost"  # no person in view
 
 
@@ -173,11 +173,13 @@ class BodyTracker:
                 band &= ~arm
         est = BodyEstimate(t=t, status=BodyStatus.TRACKED, height_m=height, stride=k, mask=mask, points=pts, depth=z)
         cut_side = x0 == 0 or x0 + w >= mask.shape[1]
-        if band.sum() < 8 or (cut_side and self._torso_cut(mask, pts, height)):
+        cut = band.sum() < 8 or (cut_side and self._torso_cut(mask, pts, height))
+        if cut:
+            # what is in view of a cut torso lies to one side of its axis: predict, and with no
+            # track yet say the torso is not in view rather than guess
+            if predicted is None:
+                return self._lose(lost, "the person's torso is not in view (cut by the edge of the image)")
             chest = predicted
-            if chest is None:
-                return self._lose(lost, "the person's torso is not in view")
-            est.status, est.reason = BodyStatus.PREDICTED, "the torso is cut by the edge of the image"
         else:
             front = np.median(body[band], axis=0)
             ray = front[:2] - np.asarray(self.mount.position_m[:2])
@@ -187,6 +189,8 @@ class BodyTracker:
                 # hides part of the torso and would pull its median sideways
                 chest[:2] = predicted[:2]
             self._measured_t = t
+        if cut:
+            est.status, est.reason = BodyStatus.PARTIAL, "the torso is cut by the edge of the image"
         self._push(t, chest)
         est.chest = chest
         est.velocity = self._velocity()

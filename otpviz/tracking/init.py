@@ -125,7 +125,7 @@ class DepthInitializer(Initializer):
         hang_m: float = 0.68,
         axis_weight: float = 2.0,
         slack_m: float = 0.05,
-        better_by_m: float = 0.2,
+        better_by_m: float = 0.1,
         reach_slack_m: float = 0.25,
         prefer_tip: bool = True,
     ) -> None:

@@ -1,0 +1,141 @@
+"""The body tracker and the hand on the body, on rendered BODY_34 people (open3d ray casting
+with the D435 noise model): a hanging hand beside the hip, an arm pointing at the camera, a body
+in profile, a person walking in from the edge of the view; and the walker/stander decision."""
+
+import numpy as np
+import pytest
+
+from otpviz.geometry import CameraMount, Intrinsics
+from otpviz.sources import body as B
+from otpviz.sources.synthetic import DEPTH_SCALE, NoiseModel, Renderer, body_mesh, hand_center, hand_visible
+from otpviz.tracking.body import BodyStatus, BodyTracker, block_min_depth
+from otpviz.tracking.init import DepthInitializer
+from otpviz.tracking.tracker import HandTracker
+from otpviz.types import Frame, TrackStatus
+
+SMALL = Intrinsics.d435_depth(424, 240)
+MOUNT = CameraMount(position_m=(0.0, 0.0, 1.1), tilt_deg=5.0)
+
+
+def standing(x=0.0, y=1.6, facing=(0.0, -1.0), hand=None, height=1.7):
+    """BODY_34 joints of a person standing at (x, y) facing ``facing``, the right hand hanging
+    beside the hip or at ``hand`` (robot frame)."""
+    fwd = np.array([*facing, 0.0]) / np.linalg.norm(facing)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    k = height / B.TEMPLATE_HEIGHT_M
+    j = B._standing(np.array([x, y, 0.0]), fwd, right, k, 0.0)
+    rest_r = B._rest_hand(j, right, fwd, k, "normal", side=1)
+    rest_l = B._rest_hand(j, right, fwd, k, "normal", side=-1)
+    B._place_arm(j, rest_r if hand is None else np.asarray(hand, float), right, fwd, k, side=1)
+    B._place_arm(j, rest_l, right, fwd, k, side=-1)
+    return j
+
+
+def frames_of(poses, seed=0, intr=SMALL, mount=MOUNT):
+    renderer, rng = Renderer(intr, mount), np.random.default_rng(seed)
+    out = []
+    for k, j in enumerate(poses):
+        clean, _ = renderer.render(body_mesh(j))
+        units = np.clip(np.round(NoiseModel().apply(clean, intr.fx, rng) / DEPTH_SCALE), 0, 65535).astype(np.uint16)
+        out.append((Frame(units, DEPTH_SCALE, intr, k / 30, k, 0.0), clean))
+    return out
+
+
+def track(poses, chest_height=None):
+    """Body and hand tracking over the poses: [(body estimate, hand observation or None)]."""
+    body = BodyTracker(MOUNT, chest_height_m=chest_height)
+    tracker = HandTracker(initializer=DepthInitializer(MOUNT), mount=MOUNT)
+    out, hand = [], None
+    for frame, _ in frames_of(poses):
+        est = body.update(frame.depth, frame.depth_scale, frame.intrinsics, frame.timestamp_s, hand)
+        obs = tracker.process(frame, est)[-1]
+        hand = obs.position_robot if obs.status is not TrackStatus.LOST else None
+        out.append((est, obs))
+    return out
+
+
+def test_block_min_depth_keeps_the_nearest_valid_depth():
+    d = np.zeros((8, 8), np.uint16)
+    d[1, 2], d[2, 1], d[6, 7] = 2000, 1500, 900
+    np.testing.assert_allclose(block_min_depth(d, 0.001, 4), [[1.5, 0.0], [0.0, 0.9]])
+    np.testing.assert_allclose(block_min_depth(d.astype(np.float32) / 1000, 1.0, 4), [[1.5, 0.0], [0.0, 0.9]])
+
+
+@pytest.mark.parametrize("facing, tolerance_m", [((0.0, -1.0), 0.06), ((1.0, 0.0), 0.10)], ids=["facing the robot", "in profile"])
+def test_chest_of_a_standing_person(facing, tolerance_m):
+    """In profile the visible torso is its side, and the torso's depth offset (fitted on dev
+    renders, mostly seen from the front) is a few centimetres short."""
+    poses = [standing(x=0.3, y=1.8, facing=facing)] * 6
+    est, _ = track(poses)[-1]
+    assert est.status is BodyStatus.TRACKED
+    assert np.linalg.norm(est.chest - poses[0][B.CHEST]) < tolerance_m
+    assert np.linalg.norm(est.velocity) < 0.1  # standing still (the chest's noise: some cm a frame)
+
+
+def test_hanging_hand_beside_the_hip_is_found_and_tracked():
+    poses = [standing(x=0.2, y=1.9)] * 8
+    truth = hand_center(poses[0])
+    est, obs = track(poses)[-1]
+    found = DepthInitializer(MOUNT).hand_on_body(est)
+    assert np.linalg.norm(found - truth) < 0.08  # the end of the arm, not the thigh beside it
+    assert obs.status is not TrackStatus.LOST and np.linalg.norm(obs.position_robot - truth) < 0.03
+
+
+def test_an_arm_pointing_at_the_camera():
+    """The end of a reach: the hand 0.5 m in front of the chest at camera height, the forearm
+    foreshortened along the camera's axis."""
+    otp = np.array([-0.05, 0.75, 1.1])
+    start = standing(x=0.1, y=1.3)
+    rest = hand_center(start)
+    poses = [standing(x=0.1, y=1.3, hand=rest + (otp - rest) * s) for s in np.linspace(0.0, 1.0, 12)]
+    poses += [poses[-1]] * 4
+    _, obs = track(poses, chest_height=float(start[B.CHEST, 2]))[-1]
+    assert obs.status is not TrackStatus.LOST
+    assert np.linalg.norm(obs.position_robot - hand_center(poses[-1])) < 0.03
+
+
+def test_a_hand_in_profile_is_found_on_the_camera_side():
+    """Passing the robot with the right side towards it: the right hand hangs between the
+    camera and the hip; the body finder picks it, not the thigh behind it."""
+    poses = [standing(x=x, y=1.6, facing=(1.0, -0.2)) for x in np.linspace(-0.2, 0.4, 6)]
+    out = track(poses)
+    assert out[0][1].events == ("initialized",)
+    # the hand's centre within its size: the finder takes the end of the arm
+    assert np.linalg.norm(out[0][1].position_robot - hand_center(poses[0])) < 0.07
+    assert all(obs.status is not TrackStatus.LOST for _, obs in out)
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation: a hand hanging beside a walking person drifts up "
+                   "the arm between re-anchors (README, known limitations)")
+def test_a_hand_hanging_beside_a_walking_person_stays_tracked():
+    poses = [standing(x=x, y=1.6, facing=(1.0, -0.2)) for x in np.linspace(-0.2, 0.4, 20)]
+    errors = [np.linalg.norm(obs.position_robot - hand_center(poses[k]))
+              for k, (_, obs) in enumerate(track(poses)) if obs.position_robot is not None]
+    assert len(errors) == len(poses) and max(errors) < 0.05
+
+
+def test_a_person_walking_in_from_the_edge_of_the_view():
+    """Out of view, and then with the torso cut by the image's edge: no body and no hand (LOST,
+    never a guess); once the torso is in view, the chest is tracked and the hand found."""
+    xs = np.linspace(2.6, 0.4, 30)
+    poses = [standing(x=x, y=1.8, facing=(-1.0, -0.4)) for x in xs]
+    out = track(poses)
+    first_in = [e.status for e, _ in out].index(BodyStatus.TRACKED)
+    assert first_in > 10 and all(obs.status is TrackStatus.LOST for _, obs in out[:first_in])
+    for k in range(first_in, len(out)):
+        assert np.linalg.norm(out[k][0].chest - poses[k][B.CHEST]) < 0.08
+    # within two frames of the torso coming into view the hand is found
+    assert min(np.linalg.norm(out[k][1].position_robot - hand_center(poses[k]))
+               for k in (first_in, first_in + 1) if out[k][1].position_robot is not None) < 0.05
+
+
+def test_hand_visibility_rule():
+    """In view and not behind something: visible; behind the torso or out of the image: not."""
+    renderer = Renderer(SMALL, MOUNT)
+    front = standing(y=1.6)  # the right hand hangs beside the hip, in view
+    clean, _ = renderer.render(body_mesh(front))
+    assert hand_visible(SMALL, MOUNT, clean, hand_center(front), 6.0)
+    back = standing(y=1.6, facing=(0.0, 1.0), hand=front[B.CHEST] + [0.0, 0.25, -0.1])  # behind its own back
+    clean, _ = renderer.render(body_mesh(back))
+    assert not hand_visible(SMALL, MOUNT, clean, hand_center(back), 6.0)
+    assert not hand_visible(SMALL, MOUNT, clean, np.array([3.0, 1.0, 1.0]), 6.0)  # far outside the view
