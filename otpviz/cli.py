@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import functools
 import json
+import math
+import signal
 import sys
 import time
 from contextlib import ExitStack
@@ -15,9 +17,10 @@ import typer
 import typer.core
 
 from otpviz import DEV_SET, __version__
-from otpviz.outputs import check_output, write_text_atomic
+from otpviz.outputs import check_outputs, write_text_atomic
 from otpviz.validate import (
-    UserError, check_fps, check_rrd, parse_mount, parse_resolution, parse_vec3, plural, recording_arg,
+    UserError, check_fps, check_hand, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
+    parse_vec3, plural, recording_arg,
 )
 
 
@@ -49,11 +52,6 @@ def command(name: str):
     return register
 
 
-def fail(message: str, code: int = 2) -> None:
-    typer.echo(f"otpviz: error: {message}", err=True)
-    raise typer.Exit(code)
-
-
 def _run(fn):
     """Turn the errors users cause into one line and exit 2 (Ctrl-C: exit 130). Anything else
     is a bug and keeps its traceback."""
@@ -62,20 +60,22 @@ def _run(fn):
     from otpviz.sidecars import DataError
     from otpviz.sources.realsense import SourceError
 
+    previous = signal.signal(signal.SIGTERM, _terminate)  # SIGTERM cleans up like Ctrl-C
     try:
         return fn()
     except (UserError, DataError, SourceError, OutputError, UnknownConfigError) as exc:
-        fail(str(exc))
+        typer.echo(f"otpviz: error: {exc}", err=True)
+        raise typer.Exit(2) from None
     except KeyboardInterrupt:
         typer.echo("otpviz: interrupted", err=True)
         raise typer.Exit(130) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
-def check_viewer(web: bool, save: Optional[Path]) -> None:
-    from otpviz.viz.app import has_display
-
-    if save is None and not web and not has_display():
-        raise UserError("no display for the native viewer: pass --web (viewer in a browser) or --save FILE.rrd")
+def _terminate(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up short
+    raise KeyboardInterrupt
 
 
 ConfigOpt = Annotated[
@@ -111,9 +111,11 @@ def replay_cmd(
     from otpviz.prediction.configs import resolve_configs
     from otpviz.viz.app import process_recording, view
 
+    from otpviz.sources.annotations import sidecar_path
+
     configs = resolve_configs(config)
     src = recording_arg(recording)
-    check_rrd(save, "--save", force)
+    check_rrd(save, "--save", [src, sidecar_path(src)], force)
     check_viewer(web, save)
     view(lambda rec: process_recording(src, rec, configs, realtime=realtime), configs, web, save, src.stem, typer.echo)
 
@@ -136,27 +138,18 @@ def live_cmd(
     from otpviz.prediction.configs import resolve_configs
     from otpviz.sources.realsense import LiveConfig, LiveSource
     from otpviz.tracking.init import PixelInitializer
-    from otpviz.types import HANDS
     from otpviz.viz.app import process_camera, view
 
     configs = resolve_configs(config)
-    if record is not None:
-        if record.suffix != ".db3":
-            raise UserError(f"{record}: --record writes a .db3 file")
-        check_output(record, force)
-    check_rrd(save, "--save", force)
+    if record is not None and record.suffix != ".db3":
+        raise UserError(f"{record}: --record writes a .db3 file")
+    check_outputs([record], (), force)
+    check_rrd(save, "--save", [record], force)
     w, h = parse_resolution(resolution)
     check_fps(fps)
     mount = parse_mount(camera, tilt)
-    if hand not in HANDS:
-        raise UserError(f"--hand must be right, left or any, got {hand!r}")
-    initializer = None
-    if init_pixel is not None:
-        try:
-            u, v = (int(c) for c in init_pixel.split(","))
-        except ValueError:
-            raise UserError(f"--init-pixel must be U,V (two integers), got {init_pixel!r}") from None
-        initializer = PixelInitializer(u, v)
+    check_hand(hand)
+    initializer = None if init_pixel is None else PixelInitializer(*parse_pixel(init_pixel))
     check_viewer(web, save)
 
     # the camera opens first, so "no camera" is said before any viewer starts
@@ -174,18 +167,22 @@ def export_cmd(
     """Track, predict and write everything to an .rrd (blueprint, versions and configs inside).
     Ctrl-C keeps a valid .rrd of the frames done."""
     from otpviz.prediction.configs import resolve_configs
+    from otpviz.sources.annotations import sidecar_path
     from otpviz.viz.app import export, frame_count, rerun_executable
 
     configs = resolve_configs(config)
     if out.suffix != ".rrd":
         raise UserError(f"{out}: the output must be an .rrd file")
     src = recording_arg(recording)
-    check_output(out, force)
+    check_outputs([out], [src, sidecar_path(src)], force)
     t_start = time.perf_counter()
     with ExitStack() as stack:
         bars = []
 
         def start():  # once the recording has been checked
+            if not sidecar_path(src).exists():
+                typer.echo(f"otpviz: warning: {src}: no sidecar {sidecar_path(src).name}: the default camera mount "
+                           "(1.1 m up, tilted 10 degrees) and no reference OTP", err=True)
             bars.append(stack.enter_context(
                 typer.progressbar(length=frame_count(src), label=f"exporting {src.name}", file=sys.stderr)))
 
@@ -220,13 +217,14 @@ def eval_cmd(
     if not paths:
         raise UserError("nothing to score: pass motion CSVs, recordings or folders of them (see otpviz eval --help)")
     configs = resolve_configs(config)
-    for out in (json_out, csv_out):
-        if out is not None:
-            check_output(out, force)
-    kind, items = collect_inputs(paths)
+    check_outputs([json_out, csv_out], paths, force)  # before reading anything
+    kind, items, inputs = collect_inputs(paths)
+    check_outputs([json_out, csv_out], inputs, force)
     label = f"{plural(len(items), kind)} x {plural(len(configs), 'config')}"
     with typer.progressbar(length=len(items), label=label, file=sys.stderr) as bar:
         result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1))
+    if result.skipped:
+        typer.echo(f"skipped as invalid: {', '.join(result.skipped)}", err=True)
     if result.n_motions == 0:
         raise UserError(f"all {result.n_skipped} motions are marked invalid: nothing to score")
     typer.echo(format_table(result))
@@ -247,8 +245,8 @@ def synth_cmd(
     dataset: Annotated[Optional[Path], typer.Option(metavar="DIR", help="With --suite dynamic: a folder of motions with _skeleton.npz files.")] = None,
     count: Annotated[Optional[int], typer.Option(metavar="N", help="With --suite: only the first N recordings.")] = None,
     resolution: Annotated[str, typer.Option(metavar="WxH", help="Depth resolution: 424x240 or 640x480 (and other D435 modes).")] = "424x240",
-    fps: Annotated[int, typer.Option(metavar="N", help="Frames per second (6..90).")] = 30,
-    seed: Annotated[int, typer.Option(metavar="S", help="Random seed: same seed, same recording.")] = 0,
+    fps: RateOpt = 30,
+    seed: Annotated[int, typer.Option(metavar="S", help="Random seed, 0..2^32-1: same seed, same recording.")] = 0,
     force: ForceOpt = False,
     list_scenarios: Annotated[bool, typer.Option("--list-scenarios", help="List the scenarios and exit.")] = False,
 ) -> None:
@@ -265,21 +263,21 @@ def synth_cmd(
         raise UserError("give exactly one of --motion, --scenario or --suite")
     if out is None:
         raise UserError("give the output with --out/-o")
-    if not 6 <= fps <= 90:
-        raise UserError(f"--fps must be in 6..90, got {fps}")
+    check_fps(fps)
+    check_seed(seed)
     intr = Intrinsics.d435_depth(*parse_resolution(resolution))
     if count is not None and count < 1:
         raise UserError(f"--count must be at least 1, got {count}")
     jobs = plan_renders(out, fps, seed, motion=motion, scenario=scenario, suite=suite, dataset=dataset, count=count)
-    if suite is not None:
-        out.mkdir(parents=True, exist_ok=True)
     for path, _ in jobs:
         if path.suffix != ".db3":
             raise UserError(f"{path}: recordings are written as .db3")
-        for existing in (path, path.with_suffix(".json")):
-            if existing.exists() and not force:
-                raise UserError(f"{existing}: exists; pass --force to overwrite it")
-        check_output(path, force=True)
+    if suite is not None and not out.exists():
+        out.mkdir(parents=True)
+    inputs = [] if motion is None else [motion, motion.with_name(motion.name.removesuffix("_skeleton.npz") + ".json")]
+    if dataset is not None and Path(dataset).is_dir():
+        inputs += list(Path(dataset).iterdir())
+    check_outputs([p for path, _ in jobs for p in (path, path.with_suffix(".json"))], inputs, force)
     for path, make in jobs:
         m = make()
         with typer.progressbar(length=len(m.t), label=f"{path.name}", file=sys.stderr) as bar:
@@ -305,7 +303,7 @@ def record_cmd(
     if not 0 < seconds <= 3600:
         raise UserError(f"--seconds must be in (0, 3600], got {seconds}")
     check_fps(fps)
-    check_output(out, force)
+    check_outputs([out], (), force)
     w, h = parse_resolution(resolution)
     n = record_camera(LiveConfig(width=w, height=h, fps=fps, color=color, align_color=False, record_to=out), seconds)
     typer.echo(f"wrote {out} ({n} frames)")
@@ -324,15 +322,18 @@ def annotate_cmd(
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing sidecar.")] = False,
 ) -> None:
     """Write the JSON sidecar (reference OTP, camera pose, human position) for a recording."""
-    from otpviz.sources.annotations import write_annotation
+    from otpviz.sources.annotations import sidecar_path, write_annotation
+    from otpviz.sources.realsense import time_span
 
     if not recording.exists():
         raise UserError(f"{recording}: no such file")
-    if not math.isfinite(transfer_time) or transfer_time < 0:
-        raise UserError(f"--transfer-time must be a time >= 0 s, got {transfer_time}")
+    check_outputs([sidecar_path(recording)], [recording], force)
     mount = parse_mount(camera, tilt)
-    path = write_annotation(recording, parse_vec3(otp, "--otp"), transfer_time, parse_vec3(human, "--human"),
-                            mount, scenario=scenario, hand=hand, force=force)
+    otp_m, human_m = parse_vec3(otp, "--otp"), parse_vec3(human, "--human")
+    t_first, t_last = time_span(recording)  # also: it is a recording
+    if not (math.isfinite(transfer_time) and t_first <= transfer_time <= t_last):
+        raise UserError(f"--transfer-time {transfer_time} s is outside {recording.name}'s frames ({t_first:.3f}..{t_last:.3f} s)")
+    path = write_annotation(recording, otp_m, transfer_time, human_m, mount, scenario=scenario, hand=hand, force=force)
     typer.echo(f"wrote {path}")
 
 
@@ -340,7 +341,7 @@ def annotate_cmd(
 def synth_motions_cmd(
     out: Annotated[Path, typer.Option("--out", "-o", metavar="DIR", help="Folder to write the motions into.")],
     count: Annotated[int, typer.Option("--count", "-n", metavar="N", help="Number of motions (1..10000).")] = 6,
-    seed: Annotated[int, typer.Option(metavar="S", help="Random seed (same seed, same motions).")] = 0,
+    seed: Annotated[int, typer.Option(metavar="S", help="Random seed, 0..2^32-1 (same seed, same motions).")] = 0,
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing motions.")] = False,
 ) -> None:
     """Write parametric static handovers (the paper's setting) as hand trajectories with ground truth."""
@@ -349,12 +350,13 @@ def synth_motions_cmd(
 
     if not 1 <= count <= 10000:
         raise UserError(f"--count must be in 1..10000, got {count}")
-    motions = static_handover_set(count, seed=seed)
-    existing = [m.name for m in motions if (out / f"{m.name}.csv").exists()]
-    if existing and not force:
-        raise UserError(f"{out / (existing[0] + '.csv')}: exists; pass --force to overwrite")
+    check_seed(seed)
     if out.exists() and not out.is_dir():
         raise UserError(f"{out}: is a file, expected a folder")
+    motions = static_handover_set(count, seed=seed)
+    if not out.exists():
+        out.mkdir(parents=True)
+    check_outputs([out / f"{m.name}{s}" for m in motions for s in (".csv", "_chest.csv", ".json")], (), force)
     for m in motions:
         save_motion(m, out)
     typer.echo(f"wrote {plural(len(motions), 'motion')} to {out}")
@@ -369,8 +371,7 @@ def bench_cmd(
     """Print speed figures (predictor, tracker, sources, export)."""
     from otpviz import bench
 
-    if json_out is not None:
-        check_output(json_out, force)
+    check_outputs([json_out], (), force)
     figures = bench.run(dataset, echo=typer.echo, warn=lambda m: typer.echo(m, err=True))
     if json_out is not None:
         write_text_atomic(json_out, json.dumps(figures, indent=1) + "\n")

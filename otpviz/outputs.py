@@ -26,6 +26,26 @@ def check_output(path: Path, force: bool) -> Path:
     return path
 
 
+def check_outputs(outputs, inputs=(), force: bool = False) -> list[Path]:
+    """The one rule for every command: an output may never resolve to an input or to another
+    output of the same run, whatever ``force`` says (resolved paths: a symlink or ``./x`` is
+    the same file); then each output is checked as by :func:`check_output`. ``outputs`` and
+    ``inputs`` may hold None (an option not given)."""
+    outs = [Path(p) for p in outputs if p is not None]
+    ins = {Path(p).resolve(): Path(p) for p in inputs if p is not None}
+    seen: dict[Path, Path] = {}
+    for out in outs:
+        real = out.resolve()
+        if real in ins:
+            raise OutputError(f"{out}: is an input of this run ({ins[real]}); choose another output")
+        if real in seen:
+            raise OutputError(f"{out}: is also another output of this run ({seen[real]})")
+        seen[real] = out
+    for out in outs:
+        check_output(out, force)
+    return outs
+
+
 def write_text_atomic(path: Path, text: str) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")

@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 
 REQUIRED_KEYS = ("robot_position", "human_initial_position", "reference_otp", "transfer_time")
+#: every position a file gives lies this close to the robot (the robot's own within this of the
+#: frame's origin): a handover happens within a few meters
+MAX_RANGE_M = 20.0
 
 
 class DataError(ValueError):
@@ -30,6 +33,26 @@ def vec3(meta: dict, key: str, path: Path) -> np.ndarray:
     return v
 
 
+def check_near_robot(p: np.ndarray, robot: np.ndarray, what: str, path) -> np.ndarray:
+    """``p`` (m) unless it lies more than :data:`MAX_RANGE_M` from the robot."""
+    if _farther(p, robot):
+        raise DataError(f"{path}: {what!r} {p.tolist()} is more than {MAX_RANGE_M:g} m from the robot")
+    return p
+
+
+def _farther(p: np.ndarray, q: np.ndarray) -> bool:
+    """Whether ``p`` lies more than :data:`MAX_RANGE_M` from ``q`` (no overflow at 1e300)."""
+    with np.errstate(all="ignore"):
+        d = np.abs(np.asarray(p, float) - np.asarray(q, float))
+    return bool(not np.all(d <= MAX_RANGE_M) or np.linalg.norm(d) > MAX_RANGE_M)
+
+
+def check_transfer_time(t: float, t_first: float, t_last: float, path) -> None:
+    """The transfer time (s) must lie within the data's time span."""
+    if not t_first - 1e-6 <= t <= t_last + 1e-6:
+        raise DataError(f"{path}: 'transfer_time' {t:g} s is outside the data ({t_first:.3f}..{t_last:.3f} s)")
+
+
 def read_sidecar(path: Path) -> dict:
     """Read and check a JSON sidecar (a motion's or a recording's)."""
     try:
@@ -45,8 +68,11 @@ def read_sidecar(path: Path) -> dict:
     missing = [k for k in REQUIRED_KEYS if k not in meta]
     if missing:
         raise DataError(f"{path}: missing key(s) {', '.join(missing)}")
-    for key in ("robot_position", "human_initial_position", "reference_otp"):
-        vec3(meta, key, path)
+    robot = vec3(meta, "robot_position", path)
+    if _farther(robot, np.zeros(3)):
+        raise DataError(f"{path}: 'robot_position' {robot.tolist()} is more than {MAX_RANGE_M:g} m from the origin")
+    for key in ("human_initial_position", "reference_otp"):
+        check_near_robot(vec3(meta, key, path), robot, key, path)
     try:
         tt = float(meta["transfer_time"])
     except (TypeError, ValueError):

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from otpviz import BUNDLED_RECORDING
-from otpviz.outputs import check_output
+from otpviz.outputs import check_outputs
 
 
 class UserError(Exception):
@@ -59,8 +59,40 @@ def recording_arg(recording: Path | None) -> Path:
     return path
 
 
-def check_rrd(path: Path | None, option: str, force: bool) -> None:
+def check_rrd(path: Path | None, option: str, inputs, force: bool) -> None:
     if path is not None:
         if path.suffix != ".rrd":
             raise UserError(f"{path}: {option} writes an .rrd file")
-        check_output(path, force)
+        check_outputs([path], inputs, force)
+
+
+def check_seed(seed: int) -> int:
+    if not 0 <= seed < 2**32:
+        raise UserError(f"--seed must be an integer in 0..{2**32 - 1}, got {seed}")
+    return seed
+
+
+def check_viewer(web: bool, save: Path | None) -> None:
+    """A viewer needs a display, the web viewer, or a file to write, and only one of these."""
+    from otpviz.viz.app import has_display
+
+    if web and save is not None:
+        raise UserError("give either --web (a viewer) or --save F.rrd (a file), not both")
+    if save is None and not web and not has_display():
+        raise UserError("no display for the native viewer: pass --web (viewer in a browser) or --save FILE.rrd")
+
+
+def check_hand(hand: str) -> str:
+    from otpviz.types import HANDS
+
+    if hand not in HANDS:
+        raise UserError(f"--hand must be right, left or any, got {hand!r}")
+    return hand
+
+
+def parse_pixel(text: str) -> tuple[int, int]:
+    try:
+        u, v = (int(c) for c in text.split(","))
+    except ValueError:
+        raise UserError(f"--init-pixel must be U,V (two integers), got {text!r}") from None
+    return u, v

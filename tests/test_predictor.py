@@ -218,7 +218,7 @@ def test_bad_observations_raise_clear_errors():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("default_duration_s", 0.0), ("velocity_window", 1), ("peak_drop_ratio", 1.5), ("intent_speed_mps", -1.0)],
+    [("default_duration_s", 0.0), ("velocity_window_s", 0.0), ("peak_drop_ratio", 1.5), ("intent_speed_mps", -1.0)],
 )
 def test_absurd_parameters_are_rejected(field, value):
     with pytest.raises(ValueError, match=field):

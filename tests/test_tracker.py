@@ -393,3 +393,31 @@ def test_absurd_tracker_parameters():
         TrackerConfig(region_radius_m=5.0)
     with pytest.raises(ValueError, match="buffer_frames"):
         HandTracker(buffer_frames=0)
+
+
+def test_async_initializer_passes_reanchoring_and_checks_through():
+    """Wrapping an initializer that re-anchors must not turn re-anchoring (or its plausibility
+    check) off."""
+    hand = np.array([0.15, 0.05, 1.0])
+
+    class Anchoring(Initializer):
+        def detect(self, frame, body=None):
+            return hand
+
+        def reanchor(self, frame, body=None, current=None):
+            return hand + [0.12, 0.0, 0.0]  # away from the track: the tracker restarts there
+
+        def implausible(self, position_cam, body=None):
+            return "never" if position_cam[0] > 1.0 else ""
+
+    frame = depth_frame(person_scene(hand, hand_radius_m=0.04).render(SMALL), SMALL, 0.0, 0)
+    wrapped = AsyncInitializer(Anchoring())
+    np.testing.assert_array_equal(wrapped.reanchor(frame), hand + [0.12, 0.0, 0.0])
+    assert wrapped.implausible(np.array([2.0, 0.0, 1.0])) == "never" and wrapped.implausible(hand) == ""
+    tracker = HandTracker(initializer=wrapped, mount=CameraMount(), clock=FakeClock())
+    events = []
+    for k in range(12):
+        f = depth_frame(person_scene(hand, hand_radius_m=0.04).render(SMALL), SMALL, k / 30, k)
+        for obs in tracker.process(f) + tracker.flush():
+            events += obs.events
+    assert "reanchored" in events

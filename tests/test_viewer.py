@@ -190,10 +190,11 @@ def test_interrupted_replay_leaves_a_valid_rrd(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "otpviz", "replay", str(BUNDLED), "--realtime", "--save", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     # frames arrive at real time (3 s): interrupt once the first ones are in the file
-    wait_until(lambda: out.exists() and out.stat().st_size > 2_000_000, 120, "the replay to write 2 MB")
+    partial = out.with_name(f".{out.name}.partial")  # written under this name until the run ends
+    wait_until(lambda: partial.exists() and partial.stat().st_size > 2_000_000, 120, "the replay to write 2 MB")
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
-    assert "Traceback" not in stderr
+    assert "Traceback" not in stderr and proc.returncode == 130 and not partial.exists()
     n = rows(chunks_by_path(out)["/world/camera/depth"])
     assert 0 < n < n_frames()
     verify = subprocess.run([rerun_exe(), "rrd", "verify", str(out)], capture_output=True, text=True,

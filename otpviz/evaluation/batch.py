@@ -12,13 +12,17 @@ from otpviz.evaluation.runner import EvalResult, evaluate
 from otpviz.sidecars import DataError
 
 
-def collect_inputs(paths: list[Path]) -> tuple[str, list]:
-    """("recording", recording paths) or ("motion", loaded motions) for the paths given."""
+def collect_inputs(paths: list[Path]) -> tuple[str, list, list[Path]]:
+    """("recording", recording paths) or ("motion", loaded motions) for the paths given, with
+    every file the run reads (sidecars and chest tracks included: no output may be one)."""
     if any(is_recording_path(p) for p in paths):
         if not all(is_recording_path(p) for p in paths):
             raise DataError("give either depth recordings (.db3/.bag) or motion CSVs, not both")
-        return "recording", find_recordings(paths)
-    return "motion", [load_motion(f) for f in find_motion_files(paths)]
+        recordings = find_recordings(paths)
+        return "recording", recordings, [f for r in recordings for f in (r, r.with_suffix(".json"))]
+    files = find_motion_files(paths)
+    read = [f for c in files for f in (c, c.with_suffix(".json"), c.with_name(f"{c.stem}_chest.csv"))]
+    return "motion", [load_motion(f) for f in files], read
 
 
 def evaluate_inputs(kind: str, items: list, configs: list, on_item: Callable[[object], None] | None = None) -> EvalResult:

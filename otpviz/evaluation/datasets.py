@@ -8,13 +8,16 @@ Everything is in the robot frame (z up, y from the robot towards the human), met
 
 from __future__ import annotations
 
+import io
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from otpviz.sidecars import DataError, read_sidecar, vec3
+from otpviz.outputs import write_text_atomic
+from otpviz.sidecars import DataError, check_transfer_time, read_sidecar, vec3
 
 CSV_HEADER = "t,x,y,z"
 
@@ -42,7 +45,9 @@ def read_trajectory_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
             header = fh.readline().strip().replace(" ", "")
             if header != CSV_HEADER:
                 raise DataError(f"{path}: bad header {header!r}, expected {CSV_HEADER!r}")
-            data = np.loadtxt(fh, delimiter=",", ndmin=2, dtype=float)
+            with warnings.catch_warnings():  # an empty table is reported below, in one line
+                warnings.simplefilter("ignore")
+                data = np.loadtxt(fh, delimiter=",", ndmin=2, dtype=float)
     except OSError as exc:
         raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
     except ValueError as exc:
@@ -74,6 +79,7 @@ def load_motion(csv_path: Path) -> Motion:
         tc, chest = read_trajectory_csv(chest_path)
         if tc.shape != t.shape or not np.allclose(tc, t, atol=1e-6):
             raise DataError(f"{chest_path}: time column differs from {csv_path.name}")
+    check_transfer_time(float(meta["transfer_time"]), float(t[0]), float(t[-1]), sidecar)
     return Motion(
         name=name,
         t=t,
@@ -126,7 +132,9 @@ def save_motion(motion: Motion, folder: Path) -> Path:
 
     def write(path: Path, xyz: np.ndarray) -> None:
         rows = np.column_stack([motion.t, xyz])
-        np.savetxt(path, rows, delimiter=",", header=CSV_HEADER, comments="", fmt="%.4f")
+        buf = io.StringIO()
+        np.savetxt(buf, rows, delimiter=",", header=CSV_HEADER, comments="", fmt="%.4f")
+        write_text_atomic(path, buf.getvalue())
 
     csv_path = folder / f"{motion.name}.csv"
     write(csv_path, motion.hand)
@@ -140,5 +148,5 @@ def save_motion(motion: Motion, folder: Path) -> Path:
         transfer_time=round(float(motion.transfer_time), 4),
         valid=motion.valid,
     )
-    (folder / f"{motion.name}.json").write_text(json.dumps(meta, indent=1) + "\n", encoding="utf-8")
+    write_text_atomic(folder / f"{motion.name}.json", json.dumps(meta, indent=1) + "\n")
     return csv_path

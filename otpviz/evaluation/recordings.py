@@ -13,7 +13,7 @@ from otpviz.evaluation.metrics import Trace, score_motion
 from otpviz.evaluation.runner import EvalResult
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import SessionFrame, build_session, run
-from otpviz.sidecars import DataError
+from otpviz.sidecars import DataError, check_transfer_time
 from otpviz.sources.annotations import read_annotation
 from otpviz.sources.realsense import RECORDING_SUFFIXES, RecordingSource
 from otpviz.types import PredictionStep, TrackStatus
@@ -131,15 +131,19 @@ def evaluate_recordings(
     scores = {n: [] for n in names}
     tracking = EvalSink(names)
     per_recording = {}
-    skipped = 0
+    skipped: list[str] = []
     for path in recordings:
         ann = read_annotation(path)
         if not ann.raw.get("valid", True):
-            skipped += 1
+            skipped.append(path.stem)
             continue
         sink = EvalSink(names, transfer_time=ann.transfer_time)
         with RecordingSource(path) as source:
             run(source, build_session(configs, ann), [sink])
+        times = [s.t for s in next(iter(sink.steps.values()), [])]
+        if not times:
+            raise DataError(f"{path}: no depth frames to score")
+        check_transfer_time(ann.transfer_time, times[0], times[-1], ann.path)
         for name, score in sink.scores(path.stem, ann.reference_otp, ann.transfer_time).items():
             scores[name].append(score)
         tracking.merge(sink)
@@ -150,4 +154,4 @@ def evaluate_recordings(
     summary = None
     if tracking.errors_m:
         summary = tracking.tracking() | {"recordings": per_recording}
-    return EvalResult(configs=names, scores=scores, n_skipped=skipped, tracking=summary)
+    return EvalResult(configs=names, scores=scores, skipped=skipped, tracking=summary)

@@ -28,8 +28,12 @@ class EvalResult:
 
     configs: list[str]
     scores: dict[str, list[MotionScore]]
-    n_skipped: int
+    skipped: list[str]  # the motions (or recordings) marked invalid, by name
     tracking: dict | None = None  # end-to-end runs with ground truth: the tracker's figures
+
+    @property
+    def n_skipped(self) -> int:
+        return len(self.skipped)
 
     @property
     def n_motions(self) -> int:
@@ -54,7 +58,7 @@ def evaluate(
 ) -> EvalResult:
     """Score each config on each valid motion; invalid motions are skipped and counted."""
     scores: dict[str, list[MotionScore]] = {c.name: [] for c in configs}
-    skipped = 0
+    skipped: list[str] = []
     for motion in motions:
         if motion.valid:
             for cfg in configs:
@@ -63,7 +67,7 @@ def evaluate(
                     score_motion(motion.name, cfg.name, trace, motion.reference_otp, motion.transfer_time)
                 )
         else:
-            skipped += 1
+            skipped.append(motion.name)
         if on_motion is not None:
             on_motion(motion)
-    return EvalResult(configs=[c.name for c in configs], scores=scores, n_skipped=skipped)
+    return EvalResult(configs=[c.name for c in configs], scores=scores, skipped=skipped)

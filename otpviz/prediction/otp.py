@@ -28,42 +28,48 @@ class PredictorConfig:
     end_time_update: bool = True  # Feature 3
     #: expected reach duration t_f - t_0 before any update, s (Basili et al.: 1.24 +- 0.28 s)
     default_duration_s: float = 1.24
-    #: velocity = least-squares slope over this many latest samples
-    velocity_window: int = 5
+    #: velocity = least-squares slope over the samples of this latest span, s (5 samples at 30 Hz);
+    #: spans, not sample counts, so that any frame rate behaves the same
+    velocity_window_s: float = 0.14
     #: intent: speed towards the robot (-v_y) above this, m/s ...
     intent_speed_mps: float = 0.5
     #: ... with |v_x| and |v_z| below this share of it ...
     intent_lateral_ratio: float = 0.5
-    #: ... for this many consecutive frames
-    intent_frames: int = 3
+    #: ... held this long, s (3 consecutive samples at 30 Hz)
+    intent_s: float = 0.06
     #: interaction space = box spanned by robot and human positions grown by these margins (x, y, z), m
     interaction_margin_m: tuple[float, float, float] = (0.5, 0.15, 0.4)
     #: peak detection: speed must have exceeded this, m/s ...
     peak_min_speed_mps: float = 1.5
     #: ... and then dropped below this share of its running maximum
     peak_drop_ratio: float = 0.8
-    #: end when the hand moves away from the robot (+v_y) for this many frames ...
-    away_frames: int = 3
+    #: end when the hand moves away from the robot (+v_y) this long, s (3 samples at 30 Hz) ...
+    away_s: float = 0.06
     #: ... and is this much farther (y) than its closest approach, m
     away_distance_m: float = 0.10
 
     def __post_init__(self) -> None:
         checks = {
             "default_duration_s": 0.05 <= self.default_duration_s <= 10.0,
-            "velocity_window": 2 <= self.velocity_window <= 100,
+            "velocity_window_s": 0.01 <= self.velocity_window_s <= 5.0,
             "intent_speed_mps": 0.0 < self.intent_speed_mps <= 10.0,
             "intent_lateral_ratio": 0.0 < self.intent_lateral_ratio <= 10.0,
-            "intent_frames": 1 <= self.intent_frames <= 100,
+            "intent_s": 0.0 <= self.intent_s <= 5.0,
             "interaction_margin_m": len(self.interaction_margin_m) == 3
             and all(0.0 <= m <= 5.0 for m in self.interaction_margin_m),
             "peak_min_speed_mps": 0.0 <= self.peak_min_speed_mps <= 20.0,
             "peak_drop_ratio": 0.0 < self.peak_drop_ratio < 1.0,
-            "away_frames": 1 <= self.away_frames <= 100,
+            "away_s": 0.0 <= self.away_s <= 5.0,
             "away_distance_m": 0.0 <= self.away_distance_m <= 5.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"predictor config {self.name!r}: absurd value for {', '.join(bad)}")
+
+
+#: a velocity window counts as full when its samples span this much less than it (the sampling
+#: jitter of timestamps rounded to 0.1 ms: 5 samples at 30 Hz span 0.1333 s of the 0.14 s window)
+VELOCITY_SPAN_SLACK_S = 0.01
 
 
 def least_squares_velocity(samples) -> np.ndarray:
@@ -129,8 +135,8 @@ class OTPPredictor:
         self.robot = _finite_vec3(robot_position, "robot position")
         self.human = _finite_vec3(human_position, "human position")
         self.space_lo, self.space_hi = interaction_space(self.robot, self.human, config.interaction_margin_m)
-        self._samples: deque[tuple[float, float, float, float]] = deque(maxlen=config.velocity_window)
-        self._intent_run = 0
+        self._samples: deque[tuple[float, float, float, float]] = deque()
+        self._intent_since: float | None = None  # since when the intent condition holds
         self.phase = Phase.IDLE
         self.t0: float | None = None
         self.x0: np.ndarray | None = None
@@ -140,7 +146,7 @@ class OTPPredictor:
         self._peak_done = False
         self._max_speed = 0.0
         self._min_y = np.inf
-        self._away_run = 0
+        self._away_since: float | None = None
         self._last: PredictionStep | None = None
 
     # -- public ------------------------------------------------------------------------------
@@ -164,6 +170,8 @@ class OTPPredictor:
         t, x = check_observation(t, hand_position, self._samples[-1][0] if self._samples else -math.inf)
         sample = (t, *x.tolist())
         self._samples.append(sample)
+        while self._samples[0][0] < t - self.config.velocity_window_s:
+            self._samples.popleft()
         v = least_squares_velocity(self._samples)
         speed = math.hypot(*v.tolist())
 
@@ -188,14 +196,16 @@ class OTPPredictor:
         cfg = self.config
         towards = -v[1]
         lateral_limit = cfg.intent_lateral_ratio * towards
+        t = self._samples[-1][0]
         ok = (
-            len(self._samples) >= cfg.velocity_window
+            len(self._samples) >= 2
+            and t - self._samples[0][0] >= cfg.velocity_window_s - VELOCITY_SPAN_SLACK_S
             and towards > cfg.intent_speed_mps
             and abs(v[0]) < lateral_limit
             and abs(v[2]) < lateral_limit
         )
-        self._intent_run = self._intent_run + 1 if ok else 0
-        return self._intent_run >= cfg.intent_frames
+        self._intent_since = (t if self._intent_since is None else self._intent_since) if ok else None
+        return self._intent_since is not None and t - self._intent_since >= cfg.intent_s
 
     def _predict(self, t: float, x: np.ndarray, v: np.ndarray, speed: float, events: list[Event]) -> PredictionStep:
         cfg = self.config
@@ -248,5 +258,6 @@ class OTPPredictor:
     def _moving_away(self, x: np.ndarray, v: np.ndarray) -> bool:
         cfg = self.config
         self._min_y = min(self._min_y, float(x[1]))
-        self._away_run = self._away_run + 1 if v[1] > 0.0 else 0
-        return self._away_run >= cfg.away_frames and x[1] > self._min_y + cfg.away_distance_m
+        t = self._samples[-1][0]
+        self._away_since = (t if self._away_since is None else self._away_since) if v[1] > 0.0 else None
+        return self._away_since is not None and t - self._away_since >= cfg.away_s and x[1] > self._min_y + cfg.away_distance_m

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from otpviz.sidecars import DataError, read_sidecar
+from otpviz.outputs import write_text_atomic
+from otpviz.sidecars import DataError, check_near_robot, read_sidecar
 from otpviz.geometry import CameraMount
 from otpviz.types import HANDS
 
@@ -85,8 +86,11 @@ def read_annotation(recording: Path) -> Annotation:
             tilt_deg=float(cam["tilt_deg"]),
             yaw_deg=float(cam.get("yaw_deg", 0.0)),
         )
+        if len(mount.position_m) != 3 or not np.isfinite(mount.position_m).all():
+            raise ValueError("camera.position_m is not 3 finite numbers")
     except (TypeError, ValueError) as exc:
         raise DataError(f"{path}: bad camera pose ({exc})") from None
+    check_near_robot(np.asarray(mount.position_m), np.asarray(meta["robot_position"], float), "camera.position_m", path)
     truth, chest = _rows(meta, "hand_truth", path), _rows(meta, "chest_truth", path)
     visible = None
     if "hand_visible" in meta:
@@ -154,5 +158,5 @@ def write_annotation(
         "hand": hand,
         "frame": {"name": "robot", "description": "z up, y from the robot towards the human, x = y cross z; m, s"},
     }
-    path.write_text(json.dumps(meta, indent=1) + "\n")
+    write_text_atomic(path, json.dumps(meta, indent=1) + "\n")
     return path

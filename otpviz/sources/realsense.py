@@ -139,6 +139,7 @@ class RecordingSource:
             except RuntimeError:
                 self.depth_to_color = None
         self.device_name = _device_name(device)
+        self.duration_s = self._playback.get_duration().total_seconds()
         self._playback.set_status_changed_callback(self._on_status)
         self._playback.pause()
         for sensor, profiles in self._sensors:
@@ -311,6 +312,17 @@ class LiveSource:
             except RuntimeError:
                 pass
             self._pipeline = None
+
+
+def time_span(path: Path) -> tuple[float, float]:
+    """(first, last) depth frame time of a recording (s, device clock): the first frame's
+    timestamp and the recording's duration after it. SourceError if it is not a recording."""
+    with RecordingSource(path) as src:
+        first = next(iter(src), None)
+        if first is None:
+            raise SourceError(f"{path}: recording has no depth frames")
+        duration = src.duration_s
+    return first.timestamp_s, first.timestamp_s + duration
 
 
 def record_camera(config: LiveConfig, seconds: float) -> int:

@@ -9,6 +9,7 @@ import json
 import logging
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -157,7 +158,9 @@ def start_viewer(web: bool) -> tuple[subprocess.Popen, str, str | None]:
         web_port = free_port()
         args += ["--serve-web", "--web-viewer-port", str(web_port)]
         web_url = f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp://127.0.0.1:{grpc_port}/proxy"
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # its own process group: the `rerun` entry point starts the viewer binary as a child, and
+    # stopping the group stops both
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:
@@ -167,20 +170,37 @@ def start_viewer(web: bool) -> tuple[subprocess.Popen, str, str | None]:
             if s.connect_ex(("127.0.0.1", grpc_port)) == 0:
                 return proc, url, web_url
         time.sleep(0.1)
-    proc.terminate()
+    stop_viewer(proc)
     raise RuntimeError("the rerun viewer did not start within 20 s")
+
+
+def stop_viewer(proc: subprocess.Popen) -> None:
+    """Stop a viewer started by :func:`start_viewer` and everything it started."""
+    for sig, wait_s in ((signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(wait_s)
+            return
+        except subprocess.TimeoutExpired:
+            continue
 
 
 def view(run_into: Callable[[rr.RecordingStream], int], configs: list[PredictorConfig], web: bool,
          save: Path | None, name: str, echo: Callable[[str], None] = print) -> None:
     """Shared by replay and live: ``run_into(rec)`` logs a session into a viewer (native, or the
-    web viewer on 127.0.0.1) or into the .rrd ``save``. Ctrl-C ends the run early; with
-    ``save`` the frames done are kept. The viewer process is stopped on every exit path."""
+    web viewer on 127.0.0.1) or into the .rrd ``save``. ``save`` is written under a temporary
+    name: a failed run leaves nothing, an interrupted one (Ctrl-C, SIGTERM) a valid file of the
+    frames done, and then KeyboardInterrupt goes on up. The viewer process is stopped on every
+    exit path but one: a native viewer window stays open once its run is complete."""
     rec = new_recording(name)
     proc = None
     blueprint = default_blueprint([c.name for c in configs])
-    if save is not None:
-        rec.save(str(save), default_blueprint=blueprint)
+    tmp = None if save is None else save.with_name(f".{save.name}.partial")
+    if tmp is not None:
+        rec.save(str(tmp), default_blueprint=blueprint)
     else:
         proc, url, web_url = start_viewer(web)
         rec.connect_grpc(url, default_blueprint=blueprint)
@@ -188,27 +208,25 @@ def view(run_into: Callable[[rr.RecordingStream], int], configs: list[PredictorC
             echo(f"web viewer: {web_url}  (Ctrl-C to stop)")
     done = False
     try:
+        interrupted = False
         try:
             n = run_into(rec)
         except KeyboardInterrupt:
-            n = None
+            n, interrupted = None, True
         rec.flush()
         rec.disconnect()
-        if save is not None:
-            echo(f"wrote {save}" + ("" if n is None else f" ({n} frames)"))
-        elif proc is not None and web:
+        if tmp is not None:
+            tmp.replace(save)
+            echo(f"wrote {save}" + (" (interrupted)" if n is None else f" ({n} frames)"))
+        if interrupted:
+            raise KeyboardInterrupt
+        if proc is not None and web:
             echo("done; the web viewer keeps serving until Ctrl-C")
-            try:
-                proc.wait()
-            except KeyboardInterrupt:
-                pass
+            proc.wait()
         done = True
     finally:
-        # a native viewer window stays open for the user once the run is complete; a web
-        # server, or any viewer of a failed run, is stopped
-        if proc is not None and (web or not done) and proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        if proc is not None and (web or not done):
+            stop_viewer(proc)
+        if tmp is not None and tmp.exists():  # a failed run: nothing is left behind
+            rec.disconnect()
+            tmp.unlink(missing_ok=True)
