@@ -135,6 +135,31 @@ def pipeline_figures(repeats: int = 3) -> dict[str, float]:
     }
 
 
+def scale_figures(motions: list[Motion], workdir: Path) -> dict[str, float]:
+    """Speed-up of the Dask fan-out, 2 local workers against 1, as a whole (cluster start-up
+    included): eval of the motions with every configuration, and a 4-recording synth suite."""
+    from otpviz.evaluation.parallel import render_all
+    from otpviz.geometry import Intrinsics
+    from otpviz.sources.synthetic import plan_renders
+
+    out: dict[str, float] = {}
+    configs = list(CONFIGS.values())
+    seconds = {}
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        evaluate(motions, configs, workers=workers)
+        seconds[workers] = time.perf_counter() - t0
+    out["scale_eval_2_workers"] = seconds[1] / seconds[2]
+    for workers in (1, 2):
+        jobs = plan_renders(workdir / f"suite{workers}", 30.0, 0, suite="paper", count=4)
+        (workdir / f"suite{workers}").mkdir()
+        t0 = time.perf_counter()
+        render_all(jobs, Intrinsics.d435_depth(424, 240), 30.0, 0, workers=workers)
+        seconds[workers] = time.perf_counter() - t0
+    out["scale_synth_2_workers"] = seconds[1] / seconds[2]
+    return out
+
+
 def source_figures(workdir: Path) -> dict[str, float]:
     """Synth speed at 424x240, playback frames/s at both resolutions, MB per second recorded."""
     from otpviz.geometry import Intrinsics
@@ -208,6 +233,9 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
              f"{out['synth_write_fps_424x240']:.0f} fps   (target > 30 fps)")
         for res in ("424x240", "640x480"):
             echo(f"  playback {res}: {out[f'playback_fps_{res}']:.0f} frames/s, {out[f'recording_mb_per_s_{res}']:.1f} MB per second recorded")
+        out.update(scale_figures(motions, Path(tmp)))
+        echo(f"Dask fan-out, 2 local workers against 1 (start-up included): eval {out['scale_eval_2_workers']:.2f}x, "
+             f"synth of 4 recordings {out['scale_synth_2_workers']:.2f}x   (targets >= 1.5x, >= 1.7x)")
         if BUNDLED_RECORDING.exists():
             out.update(export_figures(BUNDLED_RECORDING, Path(tmp)))
             echo(f"  export of the bundled recording (paper config): {out['export_x_realtime']:.1f}x real time, "

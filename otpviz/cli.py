@@ -3,10 +3,8 @@ code 2; the work lives in the modules each command names."""
 
 from __future__ import annotations
 
-import functools
 import json
 import math
-import signal
 import sys
 import time
 from contextlib import ExitStack
@@ -14,68 +12,14 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-import typer.core
 
 from otpviz import DEV_SET, __version__
+from otpviz.cliapp import app, command
 from otpviz.outputs import check_outputs, write_text_atomic
 from otpviz.validate import (
-    UserError, check_fps, check_hand, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
+    UserError, check_fps, check_hand, check_workers, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
     parse_vec3, plural, recording_arg,
 )
-
-
-class _Command(typer.core.TyperCommand):
-    """Usage lines show arguments as ``RECORDING``, not typer's ``{RECORDING}``."""
-    def collect_usage_pieces(self, ctx):
-        return [p.replace("{", "").replace("}", "") for p in super().collect_usage_pieces(ctx)]
-
-
-app = typer.Typer(
-    help="otpviz: visual debugging of object-transfer-point (OTP) prediction for human-initiated handovers.",
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    add_completion=False,
-    rich_markup_mode=None,
-    context_settings={"help_option_names": ["-h", "--help"]},
-)
-
-
-def command(name: str):
-    """Register a command whose user errors become one line (see :func:`_run`)."""
-    def register(fn):
-        @functools.wraps(fn)
-        def wrapped(*args, **kwargs):
-            return _run(lambda: fn(*args, **kwargs))
-
-        return app.command(name, cls=_Command)(wrapped)
-
-    return register
-
-
-def _run(fn):
-    """Turn the errors users cause into one line and exit 2 (Ctrl-C: exit 130). Anything else
-    is a bug and keeps its traceback."""
-    from otpviz.outputs import OutputError
-    from otpviz.prediction.configs import UnknownConfigError
-    from otpviz.sidecars import DataError
-    from otpviz.sources.realsense import SourceError
-
-    previous = signal.signal(signal.SIGTERM, _terminate)  # SIGTERM cleans up like Ctrl-C
-    try:
-        return fn()
-    except (UserError, DataError, SourceError, OutputError, UnknownConfigError) as exc:
-        typer.echo(f"otpviz: error: {exc}", err=True)
-        raise typer.Exit(2) from None
-    except KeyboardInterrupt:
-        typer.echo("otpviz: interrupted", err=True)
-        raise typer.Exit(130) from None
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
-def _terminate(signum, frame):
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up short
-    raise KeyboardInterrupt
 
 
 ConfigOpt = Annotated[
@@ -90,6 +34,18 @@ TiltOpt = Annotated[float, typer.Option(metavar="DEG", help="Camera tilt down, d
 HandOpt = Annotated[str, typer.Option(metavar="SIDE", help="The hand that hands over: right, left or any.")]
 ResolutionOpt = Annotated[str, typer.Option(metavar="WxH", help="Depth resolution (a D435 mode: 424x240, 640x480, ...).")]
 RateOpt = Annotated[int, typer.Option(metavar="N", help="Frames per second: 6, 15, 30, 60 or 90.")]
+WorkersOpt = Annotated[Optional[int], typer.Option(
+    metavar="N", help="Local worker processes on 127.0.0.1 (Dask). Default: every core for batches worth it "
+    "(2+ recordings, 100+ motions or renders), else 1: no cluster.")]
+SchedulerOpt = Annotated[Optional[str], typer.Option(
+    metavar="ADDRESS", help="Run on this Dask scheduler (tcp://host:8786) instead of local workers.")]
+def write_output(path: Optional[Path], text) -> None:
+    """Write ``text()`` to ``path`` (checked before the run) if one was given, and say so."""
+    if path is not None:
+        write_text_atomic(path, text())
+        typer.echo(f"wrote {path}", err=True)
+
+
 RecordingArg = Annotated[
     Optional[Path], typer.Argument(metavar="RECORDING", help="A .db3 or .bag recording. Default: the bundled one.")
 ]
@@ -177,16 +133,14 @@ def export_cmd(
     check_outputs([out], [src, sidecar_path(src)], force)
     t_start = time.perf_counter()
     with ExitStack() as stack:
-        bars = []
-
-        def start():  # once the recording has been checked
+        def progress():  # once the recording has been checked
             if not sidecar_path(src).exists():
                 typer.echo(f"otpviz: warning: {src}: no sidecar {sidecar_path(src).name}: the default camera mount "
                            "(1.1 m up, tilted 10 degrees) and no reference OTP", err=True)
-            bars.append(stack.enter_context(
-                typer.progressbar(length=frame_count(src), label=f"exporting {src.name}", file=sys.stderr)))
+            bar = stack.enter_context(typer.progressbar(length=frame_count(src), label=f"exporting {src.name}", file=sys.stderr))
+            return lambda n: bar.update(1)
 
-        frames, interrupted = export(src, out, configs, on_progress=lambda n: bars and bars[0].update(1), on_start=start)
+        frames, interrupted = export(src, out, configs, progress=progress)
     elapsed = time.perf_counter() - t_start
     size = out.stat().st_size / 1e6
     if interrupted:
@@ -203,10 +157,13 @@ def eval_cmd(
     json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write the figures as JSON here.")] = None,
     csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per motion and config here.")] = None,
     list_configs: Annotated[bool, typer.Option("--list-configs", help="List the configurations and exit.")] = False,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
     force: ForceOpt = False,
 ) -> None:
     """Score predictor configurations with the paper's protocol: on motion files, or end to end
-    (depth -> tracker -> predictors) on recordings."""
+    (depth -> tracker -> predictors) on recordings. A motion or recording that cannot be read is
+    named, the others are scored, and the exit code is 1."""
     from otpviz.evaluation.batch import collect_inputs, evaluate_inputs
     from otpviz.evaluation.report import format_csv, format_table
     from otpviz.prediction.configs import describe_configs, resolve_configs
@@ -221,19 +178,20 @@ def eval_cmd(
     kind, items, inputs = collect_inputs(paths)
     check_outputs([json_out, csv_out], inputs, force)
     label = f"{plural(len(items), kind)} x {plural(len(configs), 'config')}"
+    check_workers(workers)
     with typer.progressbar(length=len(items), label=label, file=sys.stderr) as bar:
-        result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1))
+        result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
+    for failure in result.failures:
+        typer.echo(f"otpviz: error: {failure.message}", err=True)
     if result.skipped:
         typer.echo(f"skipped as invalid: {', '.join(result.skipped)}", err=True)
     if result.n_motions == 0:
-        raise UserError(f"all {result.n_skipped} motions are marked invalid: nothing to score")
+        raise UserError(f"no {kind} could be scored ({result.n_skipped} marked invalid, {len(result.failures)} unreadable)")
     typer.echo(format_table(result))
-    if json_out is not None:
-        write_text_atomic(json_out, json.dumps(result.to_json(), indent=1) + "\n")
-        typer.echo(f"wrote {json_out}", err=True)
-    if csv_out is not None:
-        write_text_atomic(csv_out, format_csv(result))
-        typer.echo(f"wrote {csv_out}", err=True)
+    write_output(json_out, lambda: json.dumps(result.to_json(), indent=1) + "\n")
+    write_output(csv_out, lambda: format_csv(result))
+    if result.failures:
+        raise typer.Exit(1)
 
 
 @command("synth")
@@ -247,12 +205,16 @@ def synth_cmd(
     resolution: Annotated[str, typer.Option(metavar="WxH", help="Depth resolution: 424x240 or 640x480 (and other D435 modes).")] = "424x240",
     fps: RateOpt = 30,
     seed: Annotated[int, typer.Option(metavar="S", help="Random seed, 0..2^32-1: same seed, same recording.")] = 0,
+    workers: Annotated[Optional[int], typer.Option(
+        metavar="N", help="Local worker processes for a suite. Default 1: open3d's ray casting already uses every core.")] = None,
+    scheduler: SchedulerOpt = None,
     force: ForceOpt = False,
     list_scenarios: Annotated[bool, typer.Option("--list-scenarios", help="List the scenarios and exit.")] = False,
 ) -> None:
     """Render synthetic D435 recordings (.db3 + .json sidecar with ground truth)."""
     from otpviz.geometry import Intrinsics
     from otpviz.sources import body as bodies
+    from otpviz.evaluation.parallel import render_all
     from otpviz.sources.synthetic import plan_renders, render_recording
 
     if list_scenarios:
@@ -278,12 +240,21 @@ def synth_cmd(
     if dataset is not None and Path(dataset).is_dir():
         inputs += list(Path(dataset).iterdir())
     check_outputs([p for path, _ in jobs for p in (path, path.with_suffix(".json"))], inputs, force)
-    for path, make in jobs:
+    check_workers(workers)
+    if len(jobs) == 1 and scheduler is None:  # one recording: a progress bar of its frames
+        path, make = jobs[0]
         m = make()
         with typer.progressbar(length=len(m.t), label=f"{path.name}", file=sys.stderr) as bar:
             render_recording(m, path, intr, fps, seed=seed, on_frame=lambda k, n: bar.update(1))
-        size = path.stat().st_size / 1e6
-        typer.echo(f"wrote {path} ({len(m.t)} frames, {len(m.t) / fps:.1f} s, {size:.1f} MB) and {path.with_suffix('.json').name}")
+        typer.echo(f"wrote {path} ({len(m.t)} frames, {path.stat().st_size / 1e6:.1f} MB) and {path.with_suffix('.json').name}")
+        return
+    with typer.progressbar(length=len(jobs), label=f"{plural(len(jobs), 'recording')}", file=sys.stderr) as bar:
+        frames, failures = render_all(jobs, intr, fps, seed, workers or 1, scheduler, on_done=lambda _: bar.update(1))
+    typer.echo(f"wrote {plural(len(jobs) - len(failures), 'recording')} ({frames} frames) to {out}")
+    for failure in failures:
+        typer.echo(f"otpviz: error: {failure.message}", err=True)
+    if failures:
+        raise typer.Exit(1)
 
 
 @command("record")
@@ -373,9 +344,7 @@ def bench_cmd(
 
     check_outputs([json_out], (), force)
     figures = bench.run(dataset, echo=typer.echo, warn=lambda m: typer.echo(m, err=True))
-    if json_out is not None:
-        write_text_atomic(json_out, json.dumps(figures, indent=1) + "\n")
-        typer.echo(f"wrote {json_out}", err=True)
+    write_output(json_out, lambda: json.dumps(figures, indent=1) + "\n")
 
 
 def _version(value: bool) -> None:
@@ -385,13 +354,5 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def main(
-    version: Annotated[
-        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
-    ] = False,
-) -> None:
+def main(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")] = False) -> None:
     """otpviz: visual debugging of object-transfer-point (OTP) prediction."""
-
-
-if __name__ == "__main__":
-    app()

@@ -96,3 +96,8 @@ def parse_pixel(text: str) -> tuple[int, int]:
     except ValueError:
         raise UserError(f"--init-pixel must be U,V (two integers), got {text!r}") from None
     return u, v
+
+
+def check_workers(workers: int | None) -> None:
+    if workers is not None and not 1 <= workers <= 1024:
+        raise UserError(f"--workers must be in 1..1024, got {workers}")

@@ -3,13 +3,11 @@ nothing behind, signals stop every child: the command line as a careless user dr
 
 import hashlib
 import json
-import os
 import shutil
 import signal
 import socket
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest

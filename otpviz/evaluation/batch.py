@@ -8,6 +8,7 @@ from pathlib import Path
 
 from otpviz.evaluation.datasets import find_motion_files, load_motion
 from otpviz.evaluation.recordings import evaluate_recordings, find_recordings, is_recording_path
+from otpviz.evaluation.parallel import default_workers
 from otpviz.evaluation.runner import EvalResult, evaluate
 from otpviz.sidecars import DataError
 
@@ -25,8 +26,25 @@ def collect_inputs(paths: list[Path]) -> tuple[str, list, list[Path]]:
     return "motion", [load_motion(f) for f in files], read
 
 
-def evaluate_inputs(kind: str, items: list, configs: list, on_item: Callable[[object], None] | None = None) -> EvalResult:
-    """Score ``configs`` on the items of :func:`collect_inputs`; ``on_item`` after each one."""
+def evaluate_inputs(kind: str, items: list, configs: list, on_item: Callable[[object], None] | None = None,
+                    workers: int | None = None, scheduler: str | None = None) -> EvalResult:
+    """Score ``configs`` on the items of :func:`collect_inputs`; ``on_item`` after each one.
+    ``workers`` None: :func:`auto_workers`."""
+    if workers is None:
+        workers = auto_workers(kind, len(items))
     if kind == "recording":
-        return evaluate_recordings(items, configs, on_recording=on_item)
-    return evaluate(items, configs, on_motion=on_item)
+        return evaluate_recordings(items, configs, on_recording=on_item, workers=workers, scheduler=scheduler)
+    return evaluate(items, configs, on_motion=on_item, workers=workers, scheduler=scheduler)
+
+
+#: below this many motion files a local cluster (about 1 s to start) costs more than it saves:
+#: scoring a motion with every configuration takes some 40 ms
+MIN_MOTIONS_FOR_CLUSTER = 100
+
+
+def auto_workers(kind: str, n_items: int) -> int:
+    """Every core for batches worth a cluster: two or more recordings (a second or more each),
+    or at least MIN_MOTIONS_FOR_CLUSTER motion files; else this process alone."""
+    if n_items < 2 or (kind == "motion" and n_items < MIN_MOTIONS_FOR_CLUSTER):
+        return 1
+    return default_workers()

@@ -3,6 +3,7 @@ figures, plus the tracker's error against the ground truth where the sidecar has
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from otpviz.evaluation.metrics import Trace, score_motion
-from otpviz.evaluation.runner import EvalResult
+from otpviz.evaluation.runner import EvalResult, collect
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import SessionFrame, build_session, run
 from otpviz.sidecars import DataError, check_transfer_time
@@ -68,7 +69,10 @@ class EvalSink:
         pass
 
     def scores(self, name: str, reference_otp: np.ndarray, transfer_time: float):
-        return {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time) for c in self.configs}
+        """Every configuration's score (also kept as ``scores_``)."""
+        self.scores_ = {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time)
+                        for c in self.configs}
+        return self.scores_
 
     def merge(self, other: EvalSink) -> None:
         """Pool another recording's tracking figures into these."""
@@ -124,34 +128,43 @@ def is_recording_path(p: Path) -> bool:
     return p.is_dir() and any(c.suffix in RECORDING_SUFFIXES for c in p.iterdir())
 
 
-def evaluate_recordings(
-    recordings: list[Path], configs: list[PredictorConfig], on_recording: Callable[[Path], None] | None = None
-) -> EvalResult:
+def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | None:
+    """One recording end to end: (every configuration's score, the tracking figures), or None
+    for a recording whose sidecar marks it invalid. One task of a batch."""
+    ann = read_annotation(path)
+    if not ann.raw.get("valid", True):
+        return None
     names = [c.name for c in configs]
-    scores = {n: [] for n in names}
-    tracking = EvalSink(names)
+    sink = EvalSink(names, transfer_time=ann.transfer_time)
+    with RecordingSource(path) as source:
+        run(source, build_session(configs, ann), [sink])
+    times = [s.t for s in next(iter(sink.steps.values()), [])]
+    if not times:
+        raise DataError(f"{path}: no depth frames to score")
+    check_transfer_time(ann.transfer_time, times[0], times[-1], ann.path)
+    scores = sink.scores(path.stem, ann.reference_otp, ann.transfer_time)
+    sink.steps.clear()  # scored here: the traces need not travel back from a worker
+    return scores, sink
+
+
+def evaluate_recordings(
+    recordings: list[Path], configs: list[PredictorConfig], on_recording: Callable[[Path], None] | None = None,
+    workers: int = 1, scheduler: str | None = None,
+) -> EvalResult:
+    """Every recording end to end, one task each (see :mod:`otpviz.evaluation.parallel`)."""
+    from otpviz.evaluation.parallel import fan_out
+
+    by_name = {p.stem: p for p in recordings}
+    per_item, failures = fan_out(functools.partial(evaluate_recording, configs=configs), recordings, list(by_name),
+                                 workers, scheduler, None if on_recording is None else (lambda n: on_recording(by_name[n])))
+    result = collect(list(by_name), configs, [None if r is None else r[0] for r in per_item], failures)
+    tracking = EvalSink([c.name for c in configs])
     per_recording = {}
-    skipped: list[str] = []
-    for path in recordings:
-        ann = read_annotation(path)
-        if not ann.raw.get("valid", True):
-            skipped.append(path.stem)
-            continue
-        sink = EvalSink(names, transfer_time=ann.transfer_time)
-        with RecordingSource(path) as source:
-            run(source, build_session(configs, ann), [sink])
-        times = [s.t for s in next(iter(sink.steps.values()), [])]
-        if not times:
-            raise DataError(f"{path}: no depth frames to score")
-        check_transfer_time(ann.transfer_time, times[0], times[-1], ann.path)
-        for name, score in sink.scores(path.stem, ann.reference_otp, ann.transfer_time).items():
-            scores[name].append(score)
-        tracking.merge(sink)
-        per_recording[path.stem] = sink.tracking()
-        if on_recording is not None:
-            on_recording(path)
+    for name, r in zip(by_name, per_item):
+        if r is not None:
+            tracking.merge(r[1])
+            per_recording[name] = r[1].tracking()
     # tracking figures need ground truth; sidecars of real recordings have none
-    summary = None
     if tracking.errors_m:
-        summary = tracking.tracking() | {"recordings": per_recording}
-    return EvalResult(configs=names, scores=scores, skipped=skipped, tracking=summary)
+        result.tracking = tracking.tracking() | {"recordings": per_recording}
+    return result

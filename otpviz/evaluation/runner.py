@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from otpviz.evaluation.datasets import Motion
 from otpviz.evaluation.metrics import MotionScore, Trace, motion_record, score_motion, summarize
@@ -30,6 +31,7 @@ class EvalResult:
     scores: dict[str, list[MotionScore]]
     skipped: list[str]  # the motions (or recordings) marked invalid, by name
     tracking: dict | None = None  # end-to-end runs with ground truth: the tracker's figures
+    failures: list = field(default_factory=list)  # items that could not be scored: parallel.Failure
 
     @property
     def n_skipped(self) -> int:
@@ -51,23 +53,63 @@ class EvalResult:
         return out
 
 
+def score_one(motion: Motion, configs: list) -> dict[str, MotionScore] | None:
+    """Every configuration's score on one motion; None for a motion marked invalid. One task of
+    a batch: a plain function of its inputs, so that any worker gives the same result."""
+    if not motion.valid:
+        return None
+    return {
+        cfg.name: score_motion(motion.name, cfg.name, Trace.from_steps(predict_motion(motion, cfg)),
+                               motion.reference_otp, motion.transfer_time)
+        for cfg in configs
+    }
+
+
+def collect(names: list[str], configs: list, per_item: list, failures=()) -> EvalResult:
+    """An EvalResult from :func:`score_one`'s results, in the items' order."""
+    scores: dict[str, list[MotionScore]] = {c.name: [] for c in configs}
+    skipped, failed = [], {f.name for f in failures}
+    for name, result in zip(names, per_item):
+        if name in failed:
+            continue
+        if result is None:
+            skipped.append(name)
+            continue
+        for c in configs:
+            scores[c.name].append(result[c.name])
+    return EvalResult(configs=[c.name for c in configs], scores=scores, skipped=skipped, failures=list(failures))
+
+
+#: motion files go to workers in chunks of this many: one takes some 15 ms with every
+#: configuration, a Dask task some 3 ms of overhead
+MOTIONS_PER_TASK = 25
+
+
+def _score_chunk(motions: list[Motion], configs: list) -> list:
+    return [score_one(m, configs) for m in motions]
+
+
 def evaluate(
-    motions: Iterable[Motion],
+    motions: list[Motion],
     configs: list[PredictorConfig],
     on_motion: Callable[[Motion], None] | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> EvalResult:
-    """Score each config on each valid motion; invalid motions are skipped and counted."""
-    scores: dict[str, list[MotionScore]] = {c.name: [] for c in configs}
-    skipped: list[str] = []
-    for motion in motions:
-        if motion.valid:
-            for cfg in configs:
-                trace = Trace.from_steps(predict_motion(motion, cfg))
-                scores[cfg.name].append(
-                    score_motion(motion.name, cfg.name, trace, motion.reference_otp, motion.transfer_time)
-                )
-        else:
-            skipped.append(motion.name)
+    """Score each config on each valid motion; invalid motions are skipped and named. Fanned out
+    on ``workers`` local processes or a Dask ``scheduler``, in chunks of MOTIONS_PER_TASK."""
+    from otpviz.evaluation.parallel import fan_out
+
+    motions = list(motions)
+    chunks = [motions[k : k + MOTIONS_PER_TASK] for k in range(0, len(motions), MOTIONS_PER_TASK)]
+    labels = [f"{c[0].name}..{c[-1].name}" for c in chunks]
+
+    def done(label):
         if on_motion is not None:
-            on_motion(motion)
-    return EvalResult(configs=[c.name for c in configs], scores=scores, skipped=skipped)
+            for m in chunks[labels.index(label)]:
+                on_motion(m)
+
+    per_chunk, failures = fan_out(functools.partial(_score_chunk, configs=configs), chunks, labels, workers, scheduler,
+                                  on_done=done)
+    per_item = [r for chunk, result in zip(chunks, per_chunk) for r in (result or [None] * len(chunk))]
+    return collect([m.name for m in motions], configs, per_item, failures)

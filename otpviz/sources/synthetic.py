@@ -418,6 +418,15 @@ def render_recording(
     return sidecar
 
 
+def render_job(job: tuple[Path, Callable[[], SynthMotion]], intr: Intrinsics, fps: float, seed: int) -> int:
+    """One task of a batch render: ``(out, motion maker)`` from :func:`plan_renders` rendered
+    into ``out``; returns the frames written."""
+    out, make = job
+    motion = make()
+    render_recording(motion, out, intr, fps, seed=seed)
+    return len(motion.t)
+
+
 def synth_speed(intr: Intrinsics, frames: int = 30) -> float:
     """Rendered and noised frames per second (without writing), for the benchmark."""
     m = scenario_motion("normal", 30.0, 0)

@@ -91,25 +91,26 @@ def export(
     recording: Path,
     out: Path,
     configs: list[PredictorConfig],
-    on_progress: Callable[[int], None] | None = None,
-    on_start: Callable[[], None] | None = None,
+    progress: Callable[[], Callable[[int], None]] | None = None,
 ) -> tuple[int, bool]:
     """Write ``out`` (.rrd with the default blueprint). Returns (frames, interrupted): on Ctrl-C
     the frames done so far are kept in a valid file. Writes to a temporary name first, so an
-    existing ``out`` is only replaced by a complete (or cleanly interrupted) export."""
+    existing ``out`` is only replaced by a complete (or cleanly interrupted) export.
+    ``progress()``, called once the recording has been checked, gives the per-frame callback."""
     tmp = out.with_name(f".{out.name}.partial")
     rec = new_recording(recording.stem)
     rec.save(str(tmp), default_blueprint=default_blueprint([c.name for c in configs]))
-    frames, interrupted = 0, False
+    frames, interrupted, report = 0, False, []
 
-    def progress(n: int) -> None:
+    def on_frame(n: int) -> None:
         nonlocal frames
         frames = n
-        if on_progress is not None:
-            on_progress(n)
+        if report:
+            report[0](n)
 
     try:
-        process_recording(recording, rec, configs, on_progress=progress, on_start=on_start)
+        process_recording(recording, rec, configs, on_progress=on_frame,
+                          on_start=None if progress is None else lambda: report.append(progress()))
     except KeyboardInterrupt:
         interrupted = True
     except BaseException:

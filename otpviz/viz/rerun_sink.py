@@ -29,7 +29,7 @@ REGION, BOUNDARY, SEED, APPROX, HAND, TRAIL, TRUTH = (
     _rgb(90, 170, 255), _rgb(255, 220, 0), _rgb(0, 255, 255), _rgb(255, 120, 0), _rgb(255, 255, 255), _rgb(200, 200, 200), _rgb(0, 255, 0))
 _NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to draw this frame
 REGION_MAX_POINTS = 1500
-BODY_MAX_POINTS = 800
+BODY_MAX_POINTS = 300
 TRAIL_FRAMES = 45
 
 

@@ -1,0 +1,67 @@
+"""The typer app behind ``otpviz``: how a command runs. Errors a user causes are one line on
+stderr and exit code 2; Ctrl-C and SIGTERM clean up and exit 130; anything else is a bug and
+keeps its traceback. The commands themselves are in :mod:`otpviz.cli`."""
+
+from __future__ import annotations
+
+import functools
+import signal
+
+import typer
+import typer.core
+
+from otpviz.validate import UserError
+
+
+class _Command(typer.core.TyperCommand):
+    """Usage lines show arguments as ``RECORDING``, not typer's ``{RECORDING}``."""
+    def collect_usage_pieces(self, ctx):
+        return [p.replace("{", "").replace("}", "") for p in super().collect_usage_pieces(ctx)]
+
+
+app = typer.Typer(
+    help="otpviz: visual debugging of object-transfer-point (OTP) prediction for human-initiated handovers.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def command(name: str):
+    """Register a command whose user errors become one line (see :func:`_run`)."""
+    def register(fn):
+        @functools.wraps(fn)
+        def wrapped(*args, **kwargs):
+            return _run(lambda: fn(*args, **kwargs))
+
+        return app.command(name, cls=_Command)(wrapped)
+
+    return register
+
+
+def _run(fn):
+    """Turn the errors users cause into one line and exit 2 (Ctrl-C: exit 130). Anything else
+    is a bug and keeps its traceback."""
+    from otpviz.outputs import OutputError
+    from otpviz.prediction.configs import UnknownConfigError
+    from otpviz.sidecars import DataError
+    from otpviz.sources.realsense import SourceError
+
+    previous = signal.signal(signal.SIGTERM, _terminate)  # SIGTERM cleans up like Ctrl-C
+    try:
+        return fn()
+    except (UserError, DataError, SourceError, OutputError, UnknownConfigError) as exc:
+        typer.echo(f"otpviz: error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    except KeyboardInterrupt:
+        typer.echo("otpviz: interrupted", err=True)
+        raise typer.Exit(130) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up short
+    raise KeyboardInterrupt

@@ -1,0 +1,111 @@
+"""Batch fan-out on Dask: one task per item (a motion, a recording, a render), on a local
+cluster of worker processes on 127.0.0.1 or on an existing scheduler, or in this process when a
+cluster would cost more than it saves. Results come back in the items' order, whatever order the
+tasks finish in, so any number of workers gives identical figures.
+
+A task that fails on its input (a corrupt recording among good ones) is reported by name and the
+others complete. Ctrl-C cancels the tasks and closes the local cluster.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from otpviz.outputs import OutputError
+from otpviz.sidecars import DataError
+
+#: what a task may fail with on its input; anything else is a bug and stops the batch
+INPUT_ERRORS: tuple[type[BaseException], ...] = (DataError, OutputError)
+
+
+@dataclass(frozen=True)
+class Failure:
+    name: str
+    message: str
+
+
+def input_errors() -> tuple[type[BaseException], ...]:
+    from otpviz.sources.realsense import SourceError
+
+    return INPUT_ERRORS + (SourceError,)
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def fan_out(
+    fn: Callable,
+    items: Sequence,
+    names: Sequence[str],
+    workers: int = 1,
+    scheduler: str | None = None,
+    on_done: Callable[[str], None] | None = None,
+) -> tuple[list, list[Failure]]:
+    """``[fn(item) for item in items]`` (None where it failed) and the failures, by name.
+    ``scheduler``: the address of a running Dask scheduler; else ``workers`` local worker
+    processes (1: in this process, no cluster)."""
+    if scheduler is None and (workers <= 1 or len(items) <= 1):
+        return _serial(fn, items, names, on_done)
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        with Client(scheduler, timeout="10s") as client:
+            return _on(client, fn, items, names, on_done)
+    with LocalCluster(n_workers=min(workers, len(items)), threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
+        return _on(client, fn, items, names, on_done)
+
+
+def _serial(fn, items, names, on_done):
+    results, failures = [], []
+    for item, name in zip(items, names):
+        try:
+            results.append(fn(item))
+        except input_errors() as exc:
+            results.append(None)
+            failures.append(Failure(name, str(exc)))
+        if on_done is not None:
+            on_done(name)
+    return results, failures
+
+
+def _on(client, fn, items, names, on_done):
+    from dask.distributed import as_completed
+
+    futures = client.map(fn, list(items), key=[f"otpviz-{k}-{name}" for k, name in enumerate(names)], pure=False)
+    index = {f.key: k for k, f in enumerate(futures)}
+    results: list = [None] * len(items)
+    failures: dict[int, Failure] = {}
+    try:
+        for future in as_completed(futures):
+            k = index[future.key]
+            try:
+                results[k] = future.result()
+            except input_errors() as exc:
+                failures[k] = Failure(names[k], str(exc))
+            if on_done is not None:
+                on_done(names[k])
+    except BaseException:
+        client.cancel(futures)
+        raise
+    return results, [failures[k] for k in sorted(failures)]
+
+
+def render_all(jobs: list, intr, fps: float, seed: int, workers: int = 1, scheduler: str | None = None,
+               on_done: Callable[[str], None] | None = None) -> tuple[int, list[Failure]]:
+    """Render the ``(out, motion maker)`` jobs of :func:`otpviz.sources.synthetic.plan_renders`,
+    one task each; (frames written, failures)."""
+    from otpviz.sources.synthetic import render_job
+
+    done, failures = fan_out(functools.partial(render_job, intr=intr, fps=fps, seed=seed), jobs,
+                             [p.name for p, _ in jobs], workers, scheduler, on_done)
+    return sum(d for d in done if d is not None), failures
