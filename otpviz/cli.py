@@ -194,6 +194,42 @@ def eval_cmd(
         raise typer.Exit(1)
 
 
+@command("sweep")
+def sweep_cmd(
+    paths: Annotated[list[Path], typer.Argument(metavar="DATA...", help="Motion CSVs, recordings, or folders of either.")],
+    config: Annotated[str, typer.Option("--config", "-c", metavar="NAME", help="The configuration to vary.")] = "paper",
+    settings: Annotated[list[str], typer.Option("--set", metavar="FIELD=V1,V2,...", help="A field's values (repeatable: a grid).")] = [],
+    metric: Annotated[str, typer.Option(metavar="NAME", help="Sort by this figure (lead_0.2_in_15cm, end_10cm, coarse_all, ...).")] = "lead_0.2_in_15cm",
+    json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write every point's figures as JSON here.")] = None,
+    csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per point here.")] = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
+    force: ForceOpt = False,
+) -> None:
+    """Score a grid of a configuration's parameter values with the eval protocol, best first."""
+    from otpviz.evaluation.batch import collect_inputs, evaluate_inputs
+    from otpviz.evaluation.sweep import check_metric, format_sweep, grid, ranked, sweep_csv, sweep_json
+    from otpviz.prediction.configs import resolve_configs
+
+    configs = resolve_configs(grid(config, settings))
+    check_metric(metric)
+    check_outputs([json_out, csv_out], paths, force)
+    kind, items, inputs = collect_inputs(paths)
+    check_outputs([json_out, csv_out], inputs, force)
+    check_workers(workers)
+    with typer.progressbar(length=len(items), label=f"{plural(len(configs), 'point')} x {plural(len(items), kind)}",
+                           file=sys.stderr) as bar:
+        result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
+    for failure in result.failures:
+        typer.echo(f"otpviz: error: {failure.message}", err=True)
+    rows = ranked(result, metric)
+    typer.echo(format_sweep(rows, metric))
+    write_output(json_out, lambda: json.dumps(sweep_json(rows, metric, result), indent=1) + "\n")
+    write_output(csv_out, lambda: sweep_csv(rows))
+    if result.failures:
+        raise typer.Exit(1)
+
+
 @command("synth")
 def synth_cmd(
     out: Annotated[Optional[Path], typer.Option("--out", "-o", metavar="OUT", help="Output .db3 (or folder, with --suite).")] = None,

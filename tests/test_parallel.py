@@ -105,3 +105,19 @@ def test_ctrl_c_cancels_the_batch_and_stops_the_local_workers(motions, tmp_path)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(60) == 130
     wait_until(lambda: not any(os.path.exists(f"/proc/{p}") for p in workers), 30, "the workers to stop")
+
+
+def test_a_sweep_of_two_by_two_points(otpviz, motions, tmp_path):
+    proc = otpviz("sweep", motions, "-c", "paper", "--set", "peak_drop_ratio=0.7,0.9", "--set",
+                  "default_duration_s=1.0,1.24", "--json", tmp_path / "s.json", "--csv", tmp_path / "s.csv")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads((tmp_path / "s.json").read_text())
+    names = [p["config"] for p in data["points"]]
+    assert sorted(names) == sorted(f"paper:peak_drop_ratio={a},default_duration_s={b}" for a in ("0.7", "0.9")
+                                   for b in ("1.0", "1.24"))
+    best = [p["figures"]["lead_0.2_in_15cm"] for p in data["points"]]
+    assert best == sorted(best, reverse=True)  # best first
+    # each point is what eval gives for that configuration
+    proc = otpviz("eval", motions, "-c", names[0], "--json", tmp_path / "e.json")
+    assert json.loads((tmp_path / "e.json").read_text())["configs"][names[0]] == data["points"][0]["summary"]
+    assert len((tmp_path / "s.csv").read_text().splitlines()) == 5

@@ -240,3 +240,17 @@ def test_eight_named_configs_and_alias():
 def test_a_config_named_twice_runs_once():
     assert [c.name for c in resolve_configs(["all", "paper"])] == list(CONFIGS)
     assert [c.name for c in resolve_configs(["paper", "all"])] == ["paper", *list(CONFIGS)[1:]]
+
+
+def test_config_overrides_are_named_like_that_and_checked():
+    (cfg,) = resolve_configs(["paper:peak_drop_ratio=0.7,intent_s=0.1"])
+    assert cfg.name == "paper:peak_drop_ratio=0.7,intent_s=0.1"
+    assert (cfg.peak_drop_ratio, cfg.intent_s, cfg.initial_fixation) == (0.7, 0.1, True)
+    (ext,) = resolve_configs(["extended:end_fast_mps=1.0"])
+    assert ext.end_fast_mps == 1.0 and ext.walking_weights == CONFIGS["extended"].walking_weights
+    assert resolve_configs(["fix+lin+tf:interaction_margin_m=0.4/0.1/0.3"])[0].interaction_margin_m == (0.4, 0.1, 0.3)
+    for bad, message in (("paper:nope=1", "not a field"), ("paper:peak_drop_ratio=2", "absurd"),
+                         ("paper:peak_drop_ratio=abc", "not a valid float"), ("paper:walking_weights=1", "not a field"),
+                         ("paper:linear_weights=maybe", "not a valid bool"), ("paper:intent_s=nan", "not a valid float")):
+        with pytest.raises(UnknownConfigError, match=message):
+            resolve_configs([bad])

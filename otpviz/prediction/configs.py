@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import replace
 
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor
@@ -51,23 +53,70 @@ CONFIGS: dict[str, PredictorConfig | ExtendedConfig] = {**PAPER_CONFIGS, "extend
 
 
 def resolve_configs(names: list[str] | None) -> list[PredictorConfig | ExtendedConfig]:
-    """Configurations for CLI names: None or [] gives ``paper``; ``all`` gives every one. A
-    configuration named twice (``-c all -c paper``) runs once, under the first name given."""
+    """Configurations for CLI names: None or [] gives ``paper``; ``all`` gives every one;
+    ``NAME:FIELD=VALUE,...`` is NAME with those fields overridden, under that whole name (so two
+    parameter sets sit side by side). A configuration named twice (``-c all -c paper``) runs
+    once, under the first name given."""
     if not names:
         names = ["paper"]
     out: list = []
-    seen: set[str] = set()
+    seen: set = set()
     for raw in names:
-        picked = list(CONFIGS) if raw == "all" else [ALIASES.get(raw, raw)]
+        base, _, overrides = raw.partition(":")
+        picked = list(CONFIGS) if base == "all" and not overrides else [ALIASES.get(base, base)]
         for name in picked:
             if name not in CONFIGS:
                 known = ", ".join(["all", *ALIASES, *CONFIGS])
-                raise UnknownConfigError(f"unknown config {raw!r} (known: {known})")
-            if name in seen:
+                raise UnknownConfigError(f"unknown config {base!r} (known: {known})")
+            cfg = override(CONFIGS[name], overrides, raw) if overrides else CONFIGS[name]
+            if raw not in CONFIGS and raw != "all":
+                cfg = replace(cfg, name=raw)
+            key = replace(cfg, name="", description="")  # the same parameters under two names run once
+            if key in seen:
                 continue
-            seen.add(name)
-            out.append(CONFIGS[name] if raw in CONFIGS or raw == "all" else replace(CONFIGS[name], name=raw))
+            seen.add(key)
+            out.append(cfg)
     return out
+
+
+#: fields a command line may not override: names, and fitted constants
+FIXED_FIELDS = ("name", "description", "walking_weights")
+
+
+def override(cfg, text: str, raw: str):
+    """``cfg`` with ``FIELD=VALUE,...`` set; each value parsed as the field's default is typed
+    (a tuple as numbers separated by ``/``). UnknownConfigError (one line) for a bad field or value."""
+    fields = {f.name for f in dataclasses.fields(cfg)} - set(FIXED_FIELDS)
+    changes = {}
+    for item in text.split(","):
+        field, eq, value = item.partition("=")
+        field = field.strip()
+        if not eq or field not in fields:
+            raise UnknownConfigError(f"config {raw!r}: {field!r} is not a field of {cfg.name} "
+                                     f"(fields: {', '.join(sorted(fields))})")
+        changes[field] = _parse(getattr(cfg, field), value.strip(), raw, field)
+    try:
+        return replace(cfg, **changes)
+    except ValueError as exc:
+        raise UnknownConfigError(f"config {raw!r}: {exc}") from None
+
+
+def _parse(default, value: str, raw: str, field: str):
+    try:
+        if isinstance(default, bool):
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(value)
+            return value.lower() in ("true", "1")
+        if isinstance(default, int):
+            return int(value)
+        if isinstance(default, tuple):
+            return tuple(float(v) for v in value.split("/"))
+        out = float(value)
+        if not math.isfinite(out):
+            raise ValueError(value)
+        return out
+    except ValueError:
+        raise UnknownConfigError(f"config {raw!r}: {field}={value!r} is not a valid {type(default).__name__}") from None
 
 
 def describe_configs() -> list[str]:
