@@ -80,3 +80,13 @@ def wait_until(condition, timeout_s: float, what: str, every_s: float = 0.05):
 @pytest.fixture(scope="session")
 def poll():
     return wait_until
+
+
+def write_motions(folder: Path, count: int, seed: int) -> Path:
+    """``count`` synthetic static handovers in the dataset's file format, in ``folder``."""
+    from otpviz.evaluation.datasets import save_motion
+    from otpviz.evaluation.synthetic import static_handover_set
+
+    for m in static_handover_set(count, seed=seed):
+        save_motion(m, folder)
+    return folder

@@ -1,20 +1,16 @@
 """The command line as a user runs it: real processes, real files, one-line errors."""
+
 import json
 
 import pytest
-
-from otpviz.evaluation.datasets import save_motion
-from otpviz.evaluation.synthetic import static_handover_set
+from conftest import write_motions
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture()
 def motions(tmp_path):
-    folder = tmp_path / "motions"
-    for m in static_handover_set(3, seed=4):
-        save_motion(m, folder)
-    return folder
+    return write_motions(tmp_path / "motions", 3, seed=4)
 
 
 def test_list_configs(otpviz):

@@ -12,10 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import BUNDLED, ENV, _free_port, wait_until
+from conftest import BUNDLED, ENV, _free_port, wait_until, write_motions
 
-from otpviz.evaluation.datasets import save_motion
-from otpviz.evaluation.synthetic import static_handover_set
 
 pytestmark = pytest.mark.slow
 DASK = Path(sys.executable).parent / "dask"
@@ -23,10 +21,7 @@ DASK = Path(sys.executable).parent / "dask"
 
 @pytest.fixture(scope="module")
 def motions(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("motions")
-    for m in static_handover_set(60, seed=2):
-        save_motion(m, folder)
-    return folder
+    return write_motions(tmp_path_factory.mktemp("motions"), 60, seed=2)
 
 
 def figures(path):

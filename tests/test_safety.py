@@ -11,20 +11,15 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import BUNDLED, ENV, wait_until
+from conftest import BUNDLED, ENV, wait_until, write_motions
 
-from otpviz.evaluation.datasets import save_motion
-from otpviz.evaluation.synthetic import static_handover_set
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture()
 def motions(tmp_path):
-    folder = tmp_path / "motions"
-    for m in static_handover_set(2, seed=1):
-        save_motion(m, folder)
-    return folder
+    return write_motions(tmp_path / "motions", 2, seed=1)
 
 
 @pytest.fixture(scope="module")
