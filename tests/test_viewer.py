@@ -241,3 +241,21 @@ def test_end_to_end_eval_on_a_recording_reports_tracking(tmp_path):
     assert tr["frames"] == n_frames() and tr["error_median_m"] < 0.02
     assert tr["recordings"][BUNDLED.stem]["error_median_m"] == tr["error_median_m"]
     assert data["configs"]["paper"]["end_10cm"] == 1.0
+
+
+def test_phases_are_state_timelines(export_rrd):
+    """Each configuration's phase, the tracker's and the body's state: lanes that change when
+    the state does, in the order a reach goes through them."""
+    chunks = chunks_by_path(export_rrd)
+
+    def lane(path):
+        frames, states = column(chunks[path], "StateChange:state")
+        return [s[0] for s in states], list(frames)
+
+    for cfg in (PAPER, "fix"):
+        states, frames = lane(f"/states/predictor/{cfg}")
+        assert states[0] == "waiting" and states[-1] == "ended" and "intent detected" in states
+        assert frames == sorted(frames) and len(set(states)) == len(states)  # logged on change only
+    states, _ = lane("/states/tracker")
+    assert states[:2] == ["initialized", "tracked"]
+    assert lane("/states/body")[0][0] == "tracked"

@@ -7,8 +7,9 @@ import rerun.blueprint as rrb
 
 
 def default_blueprint(configs: list[str]) -> rrb.Blueprint:
-    """3D scene (depth cloud, hand, OTPs, boxes); depth and color; error, weight, speed and delay
-    plots; the event log. The time panel starts paused on the ``frame`` timeline."""
+    """3D scene (depth cloud, hand, body, OTPs, boxes); the phases of each predictor, the tracker
+    and the body as state timelines; depth and color; error, weight, speed and delay plots; the
+    event log. The time panel starts paused on the ``frame`` timeline."""
     parts = [rr.escape_entity_path_part(c) for c in configs]  # fix+lin+tf is not a plain path part
     # the 3D view shows the first configuration's OTPs and boxes; the others are a click away
     scene = rrb.Spatial3DView(
@@ -25,7 +26,12 @@ def default_blueprint(configs: list[str]) -> rrb.Blueprint:
     ]
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(scene, rrb.TextLogView(name="events", origin="events"), row_shares=[3, 1]),
+            rrb.Vertical(
+                scene,
+                rrb.StateTimelineView(name="phases: predictors, tracker, body", origin="states"),
+                rrb.TextLogView(name="events", origin="events"),
+                row_shares=[5, 3, 1],
+            ),
             rrb.Vertical(
                 rrb.Horizontal(
                     rrb.Spatial2DView(name="depth", origin="world/camera", contents=["+ /world/camera/depth"]),

@@ -15,7 +15,7 @@ import rerun as rr
 from otpviz.evaluation.metrics import COARSE_BOX_M, FINE_BOXES_M
 from otpviz.session import SessionFrame
 from otpviz.geometry import CameraMount
-from otpviz.types import Event, TrackStatus
+from otpviz.types import Event, Phase, TrackStatus
 
 def _rgb(*c: int) -> np.ndarray:
     # numpy colors convert much faster than tuples, and this runs for every entity every frame
@@ -64,6 +64,7 @@ class RerunSink:
         self._info = info
         self._peak_logged: set[str] = set()
         self._body_status = None
+        self._states: dict[str, str] = {}  # the latest state of each lane under states/
 
     # -- static ------------------------------------------------------------------------------
 
@@ -126,6 +127,7 @@ class RerunSink:
         for name in self.configs:
             self._log_config(sf, name)
         self._log_events(sf)
+        self._log_states(sf)
 
     def _log_images(self, sf: SessionFrame) -> None:
         frame, rec = sf.frame, self.rec
@@ -251,6 +253,20 @@ class RerunSink:
                     self.rec.send_columns(f"plots/error/{self._part[name]}/limit_{label}_{axis}", indexes=indexes,
                                           columns=rr.Scalars.columns(scalars=[lim[i], lim[i]]))
 
+    def _log_states(self, sf: SessionFrame) -> None:
+        """Each configuration's phase, the tracker's and the body's state, as lanes of a state
+        timeline: logged when they change."""
+        obs = sf.observation
+        lanes = {"tracker": tracker_state(obs)}
+        if obs.body is not None:
+            lanes["body"] = obs.body.status.value
+        for name, step in sf.steps.items():
+            lanes[f"predictor/{self._part[name]}"] = predictor_state(step, self._states.get(f"predictor/{self._part[name]}"))
+        for lane, state in lanes.items():
+            if self._states.get(lane) != state:
+                self._states[lane] = state
+                self.rec.log(f"states/{lane}", rr.StateChange(state=state))
+
     def _log_events(self, sf: SessionFrame) -> None:
         rec, obs = self.rec, sf.observation
         lines = []
@@ -271,6 +287,31 @@ class RerunSink:
         if self._static_done:
             self._log_limits()
         self.rec.flush()
+
+
+def tracker_state(obs) -> str:
+    """The tracker's lane: initializing (no observation yet), tracked, lost, re-anchored."""
+    if obs.status is TrackStatus.LOST:
+        return "lost"
+    if "reanchored" in obs.events:
+        return "re-anchored"
+    if obs.status is TrackStatus.INITIALIZED:
+        return "initialized"
+    return "tracked"
+
+
+def predictor_state(step, previous: str | None) -> str:
+    """A configuration's lane: waiting, intent detected, dynamic OTP usable, after the peak,
+    ended."""
+    if step.phase is Phase.ENDED:
+        return "ended"
+    if Event.PEAK in step.events or previous == "after the peak":
+        return "after the peak"
+    if step.phase is Phase.BLENDING:
+        return "dynamic OTP usable"
+    if step.phase is Phase.FIXATION:
+        return "intent detected"
+    return "waiting"
 
 
 def _s(v: float | None) -> str:
