@@ -127,7 +127,6 @@ class DepthInitializer(Initializer):
         slack_m: float = 0.05,
         better_by_m: float = 0.1,
         reach_slack_m: float = 0.25,
-        prefer_tip: bool = True,
     ) -> None:
         if hand not in HANDS:
             raise ValueError(f"hand must be right, left or any, got {hand!r}")
@@ -162,7 +161,6 @@ class DepthInitializer(Initializer):
         #: the reach most of all: the shoulder is placed from the height, which a person too
         #: close for the head to be in view never shows
         self.reach_slack_m = reach_slack_m
-        self.prefer_tip = prefer_tip
         self.better_by_m = better_by_m
         self._rays, self._rays_for = None, None
 
@@ -230,11 +228,12 @@ class DepthInitializer(Initializer):
 
     def reanchor(self, frame: Frame, body=None, current=None) -> np.ndarray | None:
         """Only a hand that sticks out of the torso on the tracked side: falling back to the other
-        hand or to the nearest point would swap a drifting track for a wrong one. On a tracked
-        body, only a hand that is clearly more the end of the arm than ``current`` (camera
-        frame, the tracked hand), by ``better_by_m`` of the score."""
+        hand or to the nearest point would swap a drifting track for a wrong one. A person
+        standing still (the paper's setting, facing the robot) is searched as such first; on a
+        tracked body otherwise, only a hand that is clearly more the end of the arm than
+        ``current`` (camera frame, the tracked hand) counts, by ``better_by_m`` of the score."""
         try:
-            if not _usable(body) or (self.prefer_tip and _standing(body)):
+            if not _usable(body) or _standing(body):
                 return self._tip(frame, strict=True)
         except InitError:
             if not _usable(body):

@@ -16,8 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from otpviz.geometry import CameraMount
-from otpviz.geometry import project
+from otpviz.geometry import CameraMount, project
 from otpviz.tracking.body import BodyEstimate, BodyStatus
 from otpviz.tracking.hand import TrackerConfig, TrackingFailure, check_depth, locate_hand
 from otpviz.tracking.init import DepthInitializer, InitError, Initializer, InitJob
