@@ -17,7 +17,7 @@ from otpviz import DEV_SET, __version__
 from otpviz.cliapp import app, command
 from otpviz.outputs import check_outputs, write_text_atomic
 from otpviz.validate import (
-    UserError, check_fps, check_hand, check_workers, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
+    UserError, check_fps, check_hand, check_window, check_workers, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
     parse_vec3, plural, recording_arg,
 )
 
@@ -118,10 +118,14 @@ def export_cmd(
     recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="A .db3 or .bag recording (its .json sidecar beside it, if any).")],
     out: Annotated[Path, typer.Option("--out", "-o", metavar="F.rrd", help="The .rrd file to write.")],
     config: ConfigOpt = None,
+    start: Annotated[Optional[float], typer.Option("--from", metavar="S", help="Log from this time on the recording's clock (s).")] = None,
+    stop: Annotated[Optional[float], typer.Option("--to", metavar="S", help="Log up to this time (s).")] = None,
+    every: Annotated[int, typer.Option(metavar="N", help="Depth, color and point clouds on every N-th frame only (never the predictions).")] = 1,
     force: ForceOpt = False,
 ) -> None:
     """Track, predict and write everything to an .rrd (blueprint, versions and configs inside).
-    Ctrl-C keeps a valid .rrd of the frames done."""
+    Ctrl-C keeps a valid .rrd of the frames done. --from/--to cut a time window (tracking still
+    runs from the start) and --every thins the heavy streams, for small bug reports."""
     from otpviz.prediction.configs import resolve_configs
     from otpviz.sources.annotations import sidecar_path
     from otpviz.viz.app import export, frame_count, rerun_executable
@@ -130,6 +134,7 @@ def export_cmd(
     if out.suffix != ".rrd":
         raise UserError(f"{out}: the output must be an .rrd file")
     src = recording_arg(recording)
+    check_window(start, stop, every)
     check_outputs([out], [src, sidecar_path(src)], force)
     t_start = time.perf_counter()
     with ExitStack() as stack:
@@ -140,7 +145,7 @@ def export_cmd(
             bar = stack.enter_context(typer.progressbar(length=frame_count(src), label=f"exporting {src.name}", file=sys.stderr))
             return lambda n: bar.update(1)
 
-        frames, interrupted = export(src, out, configs, progress=progress)
+        frames, interrupted = export(src, out, configs, progress=progress, window_s=(start, stop), every=every)
     elapsed = time.perf_counter() - t_start
     size = out.stat().st_size / 1e6
     if interrupted:

@@ -101,3 +101,13 @@ def parse_pixel(text: str) -> tuple[int, int]:
 def check_workers(workers: int | None) -> None:
     if workers is not None and not 1 <= workers <= 1024:
         raise UserError(f"--workers must be in 1..1024, got {workers}")
+
+
+def check_window(start: float | None, stop: float | None, every: int) -> None:
+    for flag, v in (("--from", start), ("--to", stop)):
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise UserError(f"{flag} must be a time >= 0 s, got {v}")
+    if start is not None and stop is not None and stop <= start:
+        raise UserError(f"--to {stop} s must come after --from {start} s")
+    if not 1 <= every <= 1000:
+        raise UserError(f"--every must be in 1..1000, got {every}")

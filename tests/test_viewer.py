@@ -1,6 +1,7 @@
 """The product: export the bundled recording to .rrd, read it back, render it in the real
 (headless) viewer, and the command line's errors."""
 
+import json
 import os
 import signal
 import subprocess
@@ -259,3 +260,21 @@ def test_phases_are_state_timelines(export_rrd):
     states, _ = lane("/states/tracker")
     assert states[:2] == ["initialized", "tracked"]
     assert lane("/states/body")[0][0] == "tracked"
+
+
+def test_export_of_a_time_window_with_thinned_heavy_streams(tmp_path, otpviz):
+    """--from/--to keep the frames of a window, --every N thins depth, color and point clouds,
+    never the predictions: a small file for a bug report."""
+    out = tmp_path / "cut.rrd"
+    proc = otpviz("export", BUNDLED, "-o", out, "--from", "1.0", "--to", "2.5", "--every", "4")
+    assert proc.returncode == 0, proc.stderr
+    chunks = chunks_by_path(out)
+    times = json.loads(BUNDLED.with_suffix(".json").read_text())["hand_truth"]
+    in_window = [t for t, *_ in times if 1.0 <= t <= 2.5]
+    assert rows(chunks["/world/otp/paper/box/fine"]) == len(in_window)
+    assert rows(chunks["/world/camera/depth"]) == -(-len(in_window) // 4)
+    for c in chunks["/world/otp/paper/integrated"]:
+        if not c.is_static:
+            t = c.to_record_batch().column("sensor_time").cast("int64").to_numpy() / 1e9
+            assert np.all((t >= 1.0 - 1e-6) & (t <= 2.5 + 1e-6))
+    assert out.stat().st_size < 0.4 * BUNDLED.stat().st_size

@@ -65,14 +65,18 @@ def process_recording(
     realtime: bool = False,
     on_progress: Callable[[int], None] | None = None,
     on_start: Callable[[], None] | None = None,
+    window_s: tuple[float | None, float | None] = (None, None),
+    every: int = 1,
 ) -> int:
     """Track, predict and log every frame of ``recording`` into ``rec``; returns frames read.
-    ``on_start`` is called once the recording and its sidecar have been checked."""
+    ``on_start`` is called once the recording and its sidecar have been checked; ``window_s``
+    and ``every`` thin what is logged (see :class:`RerunSink`), never what is tracked."""
     from otpviz.sources.realsense import RecordingSource
 
     ann = optional_annotation(recording)
     session = build_session(configs, ann)
-    sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(recording.name, configs, ann))
+    sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(recording.name, configs, ann),
+                     window_s=window_s, every=every)
     with RecordingSource(recording, realtime=realtime) as source:
         if on_start is not None:
             on_start()
@@ -92,6 +96,8 @@ def export(
     out: Path,
     configs: list[PredictorConfig],
     progress: Callable[[], Callable[[int], None]] | None = None,
+    window_s: tuple[float | None, float | None] = (None, None),
+    every: int = 1,
 ) -> tuple[int, bool]:
     """Write ``out`` (.rrd with the default blueprint). Returns (frames, interrupted): on Ctrl-C
     the frames done so far are kept in a valid file. Writes to a temporary name first, so an
@@ -110,7 +116,8 @@ def export(
 
     try:
         process_recording(recording, rec, configs, on_progress=on_frame,
-                          on_start=None if progress is None else lambda: report.append(progress()))
+                          on_start=None if progress is None else lambda: report.append(progress()),
+                          window_s=window_s, every=every)
     except KeyboardInterrupt:
         interrupted = True
     except BaseException:

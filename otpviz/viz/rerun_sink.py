@@ -54,8 +54,17 @@ class RerunSink:
         configs: list[str],
         mount: CameraMount | None,
         info: dict[str, str],
+        window_s: tuple[float | None, float | None] = (None, None),
+        every: int = 1,
     ):
+        """``window_s``: only frames within (from, to) on the sensor clock are logged (None: no
+        bound); ``every``: the heavy streams (depth, color, the body's and the hand region's
+        points) only on every ``every``-th logged frame, never the predictions."""
+        if every < 1:
+            raise ValueError(f"every must be at least 1, got {every}")
         self.rec, self.configs, self.mount = rec, configs, mount
+        self.window_s, self.every = window_s, every
+        self._logged = 0
         #: each configuration's entity path part: names such as fix+lin+tf are escaped
         self._part = {name: rr.escape_entity_path_part(name) for name in configs}
         self._span: list[tuple[int, float]] = []  # (frame, sensor time) of the first and last frame
@@ -111,6 +120,11 @@ class RerunSink:
     # -- per frame ---------------------------------------------------------------------------
 
     def on_frame(self, sf: SessionFrame) -> None:
+        lo, hi = self.window_s
+        if (lo is not None and sf.observation.t < lo) or (hi is not None and sf.observation.t > hi):
+            return
+        self._heavy = self._logged % self.every == 0
+        self._logged += 1
         if not self._static_done:
             self._log_static(sf)
         rec, obs = self.rec, sf.observation
@@ -131,7 +145,7 @@ class RerunSink:
 
     def _log_images(self, sf: SessionFrame) -> None:
         frame, rec = sf.frame, self.rec
-        if frame is None:
+        if frame is None or not self._heavy:
             return
         depth = frame.depth
         meter = 1.0 / frame.depth_scale if depth.dtype == np.uint16 else 1.0
@@ -186,7 +200,8 @@ class RerunSink:
             pts = body.points[body.mask]
             rec.log("world/body/chest", rr.Points3D.from_fields(positions=body.chest[None]))
             rec.log("world/body/shoulders", rr.Points3D.from_fields(positions=np.stack([body.left_shoulder, body.right_shoulder])))
-            rec.log("world/body/points", rr.Points3D.from_fields(positions=pts[:: max(1, len(pts) // BODY_MAX_POINTS)]))
+            if self._heavy:
+                rec.log("world/body/points", rr.Points3D.from_fields(positions=pts[:: max(1, len(pts) // BODY_MAX_POINTS)]))
             rec.log("world/body/heading", rr.Arrows3D.from_fields(
                 origins=body.chest[None], vectors=np.array([[*(0.4 * body.heading), 0.0]])))
         if body.status is not self._body_status:
@@ -207,8 +222,9 @@ class RerunSink:
             if len(region) > REGION_MAX_POINTS:
                 region = region[:: int(np.ceil(len(region) / REGION_MAX_POINTS))]
             pos = obs.position_robot if obs.position_robot is not None else to_robot(obs.position)
-            rec.log("world/hand/region", rr.Points3D.from_fields(positions=to_robot(region)))
-            rec.log("world/hand/boundary", rr.Points3D.from_fields(positions=to_robot(obs.boundary)))
+            if self._heavy:
+                rec.log("world/hand/region", rr.Points3D.from_fields(positions=to_robot(region)))
+                rec.log("world/hand/boundary", rr.Points3D.from_fields(positions=to_robot(obs.boundary)))
             rec.log("world/hand/seed", rr.Points3D.from_fields(positions=to_robot(obs.seed)[None]))
             rec.log("world/hand/approx", rr.Points3D.from_fields(positions=to_robot(obs.approx)[None]))
             rec.log("world/hand/position", rr.Points3D.from_fields(positions=pos[None]))
