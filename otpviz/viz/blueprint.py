@@ -18,7 +18,7 @@ def default_blueprint(configs: list[str]) -> rrb.Blueprint:
         contents=["+ /world/**", *[f"- /world/otp/{p}/**" for p in parts[1:]]],
         # from behind and above the robot's right shoulder, looking at the space between the two
         eye_controls=rrb.EyeControls3D(
-            kind=rrb.Eye3DKind.Orbital, position=(1.3, -0.9, 1.9), look_target=(0.0, 0.7, 1.0), eye_up=(0.0, 0.0, 1.0)
+            kind=rrb.Eye3DKind.Orbital, position=(0.9, -0.2, 1.5), look_target=(0.0, 0.6, 1.0), eye_up=(0.0, 0.0, 1.0)
         ),
     )
     error_views = [

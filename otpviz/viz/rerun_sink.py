@@ -149,7 +149,8 @@ class RerunSink:
             return
         depth = frame.depth
         meter = 1.0 / frame.depth_scale if depth.dtype == np.uint16 else 1.0
-        rec.log("world/camera/depth", rr.DepthImage(depth, meter=meter, colormap=rr.components.Colormap.Turbo))
+        # thin points: the hand region, its boundary and the OTPs stand out of the scene cloud
+        rec.log("world/camera/depth", rr.DepthImage(depth, meter=meter, colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35))
         if frame.color is not None:
             ok, jpg = cv2.imencode(".jpg", frame.color[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
             rec.log("world/camera/color", rr.EncodedImage(contents=jpg.tobytes(), media_type="image/jpeg"))
