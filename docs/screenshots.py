@@ -51,8 +51,8 @@ def main() -> None:
     cv2.imwrite(str(ROOT / "docs/viewer.png"), shots[85])
     crops = []
     for frame, label in FRAMES.items():
-        im = shots[frame][45:515, 0:955].copy()  # the 3D view
-        cv2.putText(im, label, (20, 450), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (255, 255, 255), 2, cv2.LINE_AA)
+        im = shots[frame][45:390, 0:955].copy()  # the 3D view
+        cv2.putText(im, label, (20, 330), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (255, 255, 255), 2, cv2.LINE_AA)
         crops.append(im)
     both = np.hstack(crops)
     both = cv2.resize(both, (both.shape[1] * 2 // 3, both.shape[0] * 2 // 3), interpolation=cv2.INTER_AREA)
