@@ -44,6 +44,7 @@ def command(name: str):
 def _run(fn):
     """Turn the errors users cause into one line and exit 2 (Ctrl-C: exit 130). Anything else
     is a bug and keeps its traceback."""
+    from otpviz.evaluation.parallel import SchedulerError
     from otpviz.outputs import OutputError
     from otpviz.prediction.configs import UnknownConfigError
     from otpviz.sidecars import DataError
@@ -52,7 +53,7 @@ def _run(fn):
     previous = signal.signal(signal.SIGTERM, _terminate)  # SIGTERM cleans up like Ctrl-C
     try:
         return fn()
-    except (UserError, DataError, SourceError, OutputError, UnknownConfigError) as exc:
+    except (UserError, DataError, SourceError, OutputError, UnknownConfigError, SchedulerError) as exc:
         typer.echo(f"otpviz: error: {exc}", err=True)
         raise typer.Exit(2) from None
     except KeyboardInterrupt:

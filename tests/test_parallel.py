@@ -116,3 +116,9 @@ def test_a_sweep_of_two_by_two_points(otpviz, motions, tmp_path):
     proc = otpviz("eval", motions, "-c", names[0], "--json", tmp_path / "e.json")
     assert json.loads((tmp_path / "e.json").read_text())["configs"][names[0]] == data["points"][0]["summary"]
     assert len((tmp_path / "s.csv").read_text().splitlines()) == 5
+
+
+def test_an_unreachable_scheduler_is_one_line(otpviz, one_line_error, motions):
+    one_line_error(otpviz("eval", motions, "--scheduler", "tcp://127.0.0.1:9"), "--scheduler", "cannot connect")
+    one_line_error(otpviz("eval", motions, "--scheduler", "nonsense"), "--scheduler")
+    one_line_error(otpviz("eval", motions, "--workers", "0"), "--workers")

@@ -22,6 +22,10 @@ from otpviz.sidecars import DataError
 INPUT_ERRORS: tuple[type[BaseException], ...] = (DataError, OutputError)
 
 
+class SchedulerError(Exception):
+    """The Dask scheduler named on the command line cannot be reached (one line)."""
+
+
 @dataclass(frozen=True)
 class Failure:
     name: str
@@ -58,7 +62,11 @@ def fan_out(
     from dask.distributed import Client, LocalCluster
 
     if scheduler is not None:
-        with Client(scheduler, timeout="10s") as client:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, ValueError, TypeError) as exc:
+            raise SchedulerError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        with client:
             return _on(client, fn, items, names, on_done)
     with LocalCluster(n_workers=min(workers, len(items)), threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
