@@ -183,7 +183,7 @@ def eval_cmd(
     kind, items, inputs = collect_inputs(paths)
     check_outputs([json_out, csv_out], inputs, force)
     label = f"{plural(len(items), kind)} x {plural(len(configs), 'config')}"
-    check_workers(workers)
+    check_workers(workers, scheduler)
     with typer.progressbar(length=len(items), label=label, file=sys.stderr) as bar:
         result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
     for failure in result.failures:
@@ -221,7 +221,7 @@ def sweep_cmd(
     check_outputs([json_out, csv_out], paths, force)
     kind, items, inputs = collect_inputs(paths)
     check_outputs([json_out, csv_out], inputs, force)
-    check_workers(workers)
+    check_workers(workers, scheduler)
     with typer.progressbar(length=len(items), label=f"{plural(len(configs), 'point')} x {plural(len(items), kind)}",
                            file=sys.stderr) as bar:
         result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
@@ -281,7 +281,7 @@ def synth_cmd(
     if dataset is not None and Path(dataset).is_dir():
         inputs += list(Path(dataset).iterdir())
     check_outputs([p for path, _ in jobs for p in (path, path.with_suffix(".json"))], inputs, force)
-    check_workers(workers)
+    check_workers(workers, scheduler)
     if len(jobs) == 1 and scheduler is None:  # one recording: a progress bar of its frames
         path, make = jobs[0]
         m = make()

@@ -98,9 +98,14 @@ def parse_pixel(text: str) -> tuple[int, int]:
     return u, v
 
 
-def check_workers(workers: int | None) -> None:
+def check_workers(workers: int | None, scheduler: str | None = None) -> None:
+    """A sane worker count; a scheduler that answers (before any progress is shown)."""
     if workers is not None and not 1 <= workers <= 1024:
         raise UserError(f"--workers must be in 1..1024, got {workers}")
+    if scheduler is not None:
+        from otpviz.evaluation.parallel import connect
+
+        connect(scheduler).close()
 
 
 def check_window(start: float | None, stop: float | None, every: int) -> None:

@@ -62,15 +62,21 @@ def fan_out(
     from dask.distributed import Client, LocalCluster
 
     if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, ValueError, TypeError) as exc:
-            raise SchedulerError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        with client:
+        with connect(scheduler) as client:
             return _on(client, fn, items, names, on_done)
     with LocalCluster(n_workers=min(workers, len(items)), threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
         return _on(client, fn, items, names, on_done)
+
+
+def connect(scheduler: str):
+    """A Dask client of the scheduler at ``scheduler``; SchedulerError (one line) if none answers."""
+    from dask.distributed import Client
+
+    try:
+        return Client(scheduler, timeout="10s")
+    except (OSError, ValueError, TypeError) as exc:
+        raise SchedulerError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
 
 
 def _serial(fn, items, names, on_done):
