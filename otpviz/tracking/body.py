@@ -1,10 +1,10 @@
 """A body tracker on depth: the person as one blob of a coarse depth grid, followed from frame
 to frame, and their chest, height, heading and shoulders in the robot frame.
 
-Per frame, on every ``stride``-th pixel: deproject into the robot frame, keep what lies inside the
-interaction volume above the floor, cut the grid at depth jumps, label the blobs and take the one
-the track predicts (nearest to the predicted chest; the tallest big blob only when the track
-starts). The chest is the torso band's median (a reaching arm is a minority of its points) pushed
+Per frame, on a coarse grid (each cell the nearest depth of its k x k block): deproject into the
+robot frame, keep what lies inside the interaction volume above the floor, cut the grid at depth
+jumps, label the blobs and take the one the track predicts (nearest to the predicted chest; the
+tallest big blob only when the track starts). The chest is the torso band's median (a reaching arm is a minority of its points) pushed
 back by the torso's depth, at a fixed share of the person's height. The height is learnt while the
 head is in view and kept when a close person's head leaves the image. Where the torso is cut by the
 edge of the image the chest is predicted from the track instead. Heading is the walking direction
@@ -17,6 +17,7 @@ Robot frame throughout: meters, z up, y from the robot towards the human; times 
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from enum import Enum
@@ -122,8 +123,6 @@ class BodyTracker:
     def update(self, depth: np.ndarray, depth_scale: float, intr: Intrinsics, t: float, hand_m=None) -> BodyEstimate:
         """The body on one depth frame (device time ``t``, s); ``hand_m`` is where the hand was
         last seen (robot frame), if it is tracked, so that its arm is not taken for torso."""
-        import time
-
         started = time.perf_counter()
         est = self._estimate(depth, depth_scale, intr, float(t), hand_m)
         est.processing_ms = (time.perf_counter() - started) * 1000.0
