@@ -14,10 +14,10 @@ from typing import Annotated, Optional
 import typer
 
 from otpviz import DEV_SET, __version__
-from otpviz.cliapp import app, command
-from otpviz.outputs import check_outputs, write_text_atomic
+from otpviz.cliapp import app, command, report_failures, write_output
+from otpviz.outputs import check_outputs
 from otpviz.validate import (
-    UserError, check_fps, check_hand, check_window, check_workers, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
+    UserError, check_fps, check_hand, check_suffix, check_window, check_workers, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
     parse_vec3, plural, recording_arg,
 )
 
@@ -39,13 +39,6 @@ WorkersOpt = Annotated[Optional[int], typer.Option(
     "(2+ recordings, 100+ motions or renders), else 1: no cluster.")]
 SchedulerOpt = Annotated[Optional[str], typer.Option(
     metavar="ADDRESS", help="Run on this Dask scheduler (tcp://host:8786) instead of local workers.")]
-def write_output(path: Optional[Path], text) -> None:
-    """Write ``text()`` to ``path`` (checked before the run) if one was given, and say so."""
-    if path is not None:
-        write_text_atomic(path, text())
-        typer.echo(f"wrote {path}", err=True)
-
-
 RecordingArg = Annotated[
     Optional[Path], typer.Argument(metavar="RECORDING", help="A .db3 or .bag recording. Default: the bundled one.")
 ]
@@ -161,6 +154,7 @@ def eval_cmd(
     config: ConfigOpt = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write the figures as JSON here.")] = None,
     csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per motion and config here.")] = None,
+    rrd_out: Annotated[Optional[Path], typer.Option("--rrd", metavar="F.rrd", help="Write the run as a Rerun dashboard here.")] = None,
     list_configs: Annotated[bool, typer.Option("--list-configs", help="List the configurations and exit.")] = False,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
@@ -172,6 +166,7 @@ def eval_cmd(
     from otpviz.evaluation.batch import collect_inputs, evaluate_inputs
     from otpviz.evaluation.report import format_csv, format_table
     from otpviz.prediction.configs import describe_configs, resolve_configs
+    from otpviz.viz.dashboard import write_dashboard
 
     if list_configs:
         typer.echo("\n".join(describe_configs()))
@@ -179,15 +174,15 @@ def eval_cmd(
     if not paths:
         raise UserError("nothing to score: pass motion CSVs, recordings or folders of them (see otpviz eval --help)")
     configs = resolve_configs(config)
-    check_outputs([json_out, csv_out], paths, force)  # before reading anything
+    outs = [json_out, csv_out, check_suffix(rrd_out, ".rrd", "--rrd")]
+    check_outputs(outs, paths, force)  # before reading anything
     kind, items, inputs = collect_inputs(paths)
-    check_outputs([json_out, csv_out], inputs, force)
+    check_outputs(outs, inputs, force)
     label = f"{plural(len(items), kind)} x {plural(len(configs), 'config')}"
     check_workers(workers, scheduler)
     with typer.progressbar(length=len(items), label=label, file=sys.stderr) as bar:
         result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
-    for failure in result.failures:
-        typer.echo(f"otpviz: error: {failure.message}", err=True)
+    report_failures(result.failures)
     if result.skipped:
         typer.echo(f"skipped as invalid: {', '.join(result.skipped)}", err=True)
     if result.n_motions == 0:
@@ -195,6 +190,7 @@ def eval_cmd(
     typer.echo(format_table(result))
     write_output(json_out, lambda: json.dumps(result.to_json(), indent=1) + "\n")
     write_output(csv_out, lambda: format_csv(result))
+    write_output(rrd_out, write=lambda p: write_dashboard(result, p, p.stem))
     if result.failures:
         raise typer.Exit(1)
 
@@ -225,8 +221,7 @@ def sweep_cmd(
     with typer.progressbar(length=len(items), label=f"{plural(len(configs), 'point')} x {plural(len(items), kind)}",
                            file=sys.stderr) as bar:
         result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
-    for failure in result.failures:
-        typer.echo(f"otpviz: error: {failure.message}", err=True)
+    report_failures(result.failures)
     rows = ranked(result, metric)
     typer.echo(format_sweep(rows, metric))
     write_output(json_out, lambda: json.dumps(sweep_json(rows, metric, result), indent=1) + "\n")
@@ -292,8 +287,7 @@ def synth_cmd(
     with typer.progressbar(length=len(jobs), label=f"{plural(len(jobs), 'recording')}", file=sys.stderr) as bar:
         frames, failures = render_all(jobs, intr, fps, seed, workers or 1, scheduler, on_done=lambda _: bar.update(1))
     typer.echo(f"wrote {plural(len(jobs) - len(failures), 'recording')} ({frames} frames) to {out}")
-    for failure in failures:
-        typer.echo(f"otpviz: error: {failure.message}", err=True)
+    report_failures(failures)
     if failures:
         raise typer.Exit(1)
 

@@ -1,15 +1,17 @@
-"""The typer app behind ``otpviz``: how a command runs. Errors a user causes are one line on
-stderr and exit code 2; Ctrl-C and SIGTERM clean up and exit 130; anything else is a bug and
-keeps its traceback. The commands themselves are in :mod:`otpviz.cli`."""
+"""The typer app behind ``otpviz``: how a command runs and reports. Errors a user causes are one
+line on stderr and exit code 2; Ctrl-C and SIGTERM clean up and exit 130; anything else is a bug
+and keeps its traceback. The commands themselves are in :mod:`otpviz.cli`."""
 
 from __future__ import annotations
 
 import functools
 import signal
+from pathlib import Path
 
 import typer
 import typer.core
 
+from otpviz.outputs import write_text_atomic
 from otpviz.validate import UserError
 
 
@@ -66,3 +68,16 @@ def _run(fn):
 def _terminate(signum, frame):
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up short
     raise KeyboardInterrupt
+
+
+def write_output(path: Path | None, text=None, write=None) -> None:
+    """If ``path`` was given (and checked before the run): write ``text()`` to it, or call
+    ``write(path)``; and say so."""
+    if path is not None:
+        write(path) if write is not None else write_text_atomic(path, text())
+        typer.echo(f"wrote {path}", err=True)
+
+
+def report_failures(failures) -> None:
+    for failure in failures:
+        typer.echo(f"otpviz: error: {failure.message}", err=True)

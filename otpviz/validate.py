@@ -116,3 +116,9 @@ def check_window(start: float | None, stop: float | None, every: int) -> None:
         raise UserError(f"--to {stop} s must come after --from {start} s")
     if not 1 <= every <= 1000:
         raise UserError(f"--every must be in 1..1000, got {every}")
+
+
+def check_suffix(path: Path | None, suffix: str, option: str) -> Path | None:
+    if path is not None and path.suffix != suffix:
+        raise UserError(f"{path}: {option} writes a {suffix} file")
+    return path

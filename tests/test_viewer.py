@@ -278,3 +278,27 @@ def test_export_of_a_time_window_with_thinned_heavy_streams(tmp_path, otpviz):
             t = c.to_record_batch().column("sensor_time").cast("int64").to_numpy() / 1e9
             assert np.all((t >= 1.0 - 1e-6) & (t <= 2.5 + 1e-6))
     assert out.stat().st_size < 0.4 * BUNDLED.stat().st_size
+
+
+def test_eval_dashboard(tmp_path, otpviz):
+    """eval --rrd: the paper's figures over the movement with every configuration side by side,
+    the share inside the boxes against lead time, and a table with a row per motion."""
+    from conftest import write_motions
+
+    motions = write_motions(tmp_path / "m", 4, seed=3)
+    out = tmp_path / "dash.rrd"
+    proc = otpviz("eval", motions, "-c", "paper", "-c", "extended", "--rrd", out)
+    assert proc.returncode == 0, proc.stderr
+    chunks = chunks_by_path(out)
+    (inside,) = [c.to_record_batch() for c in chunks["/movement/inside/paper/15cm"] if not c.is_static]
+    assert inside.column("movement").to_pylist() == list(range(0, 101, 5))
+    share = [v[0] for v in inside.column("Scalars:scalars").to_pylist()]
+    assert all(0.0 <= v <= 1.0 for v in share)
+    (bars,) = [c.to_record_batch().to_pylist()[0] for c in chunks["/lead/15cm/paper"]]
+    assert bars["BarChart:abscissa"][0]["buffer"] == [100.0 * k for k in range(11)]  # ms before the transfer
+    # the end of the movement is the transfer: the same share as 0 ms before it
+    assert share[-1] == pytest.approx(bars["BarChart:values"][0]["buffer"][0])
+    assert "/movement/error/extended/y_median" in chunks
+    assert sum(c.num_rows for c in chunks["/motions/paper"] if not c.is_static) == 4
+    proc = otpviz("eval", motions, "--rrd", tmp_path / "d.txt")
+    assert proc.returncode == 2 and "--rrd" in proc.stderr

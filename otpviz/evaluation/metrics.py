@@ -16,6 +16,9 @@ from otpviz.types import Phase, PredictionStep
 COARSE_BOX_M = np.array([0.20, 0.35, 0.35])  # x, y, z
 FINE_BOXES_M = (0.10, 0.15)  # tolerance on every axis at the end, m
 LEAD_TIMES_S = (0.2, 0.5)
+#: the dashboard's curves: the movement from t_0 to the transfer in percent, and lead times (s)
+MOVEMENT_PCT = np.arange(0, 101, 5)
+LEAD_CURVE_S = np.round(np.arange(0.0, 1.001, 0.1), 3)
 _EPS_S = 1e-6  # timestamps in the data are rounded to 0.1 ms
 
 
@@ -60,6 +63,10 @@ class MotionScore:
     max_error: np.ndarray | None  # (3,) over the whole prediction
     convergence: dict[float, float | None]  # box (m) -> earliest fraction, None = never
     lead: dict[float, dict[float, bool]]  # lead time (s) -> box (m) -> inside
+    #: per-axis error (m) in force at each MOVEMENT_PCT of the movement, NaN before any output
+    movement_error: np.ndarray | None = None
+    #: inside the 10 / 15 cm box at each LEAD_CURVE_S before the transfer, (L, 2) bool
+    lead_hits: np.ndarray | None = None
 
     @property
     def in_coarse_axes(self) -> np.ndarray:
@@ -111,6 +118,10 @@ def score_motion(
             lead={L: {b: False for b in boxes} for L in LEAD_TIMES_S},
         )
     span = err[trace.first : trace.end + 1]
+    at = [in_force_index(trace.t, trace.t0 + p / 100.0 * (transfer_time - trace.t0)) for p in MOVEMENT_PCT]
+    movement_error = np.array([err[k] if k is not None else np.full(3, np.nan) for k in at])
+    before = [in_force_index(trace.t, transfer_time - L) for L in LEAD_CURVE_S]
+    lead_hits = np.array([[k is not None and bool(inside[b][k]) for b in boxes] for k in before])
     lead = {}
     for L in LEAD_TIMES_S:
         k = in_force_index(trace.t, transfer_time - L)
@@ -124,6 +135,8 @@ def score_motion(
         max_error=span.max(axis=0),
         convergence={b: convergence_fraction(trace.t, inside[b], trace.t0, transfer_time) for b in boxes},
         lead=lead,
+        movement_error=movement_error,
+        lead_hits=lead_hits,
     )
 
 

@@ -1,0 +1,105 @@
+"""``otpviz eval --rrd F.rrd``: the run as a Rerun dashboard, the paper's figures with every
+configuration side by side.
+
+- ``movement`` timeline (0-100 % of the movement from t_0 to the transfer): per axis, the median
+  and quartiles over motions of the error in force, and the share of motions inside the 10 / 15 cm
+  box (the paper's convergence figures);
+- bar charts against lead time (0-1000 ms before the transfer): the share inside the boxes;
+- ``motion`` timeline: one row per motion and configuration with its figures (a table).
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from otpviz.evaluation.metrics import FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
+from otpviz.evaluation.runner import EvalResult
+
+
+def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
+    """Write the dashboard of ``result`` to ``path`` (an .rrd with its blueprint), under a
+    temporary name renamed when complete."""
+    parts = {c: rr.escape_entity_path_part(c) for c in result.configs}
+    rec = rr.RecordingStream("otpviz", recording_id=f"otpviz-eval-{title}")
+    tmp = path.with_name(f".{path.name}.partial")
+    rec.save(str(tmp), default_blueprint=dashboard_blueprint(list(parts.values())))
+    try:
+        for name, part in parts.items():
+            scores = result.scores[name]
+            _movement(rec, part, scores)
+            _lead(rec, part, scores)
+            _table(rec, part, scores)
+        rec.flush()
+        rec.disconnect()  # writes the footer
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)  # left only by a failed run
+
+
+def _movement(rec, part: str, scores) -> None:
+    errors = np.array([s.movement_error for s in scores if s.movement_error is not None])  # (M, F, 3)
+    if errors.size == 0:
+        return
+    index = [rr.TimeColumn("movement", sequence=MOVEMENT_PCT.tolist())]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: no motion had an output yet
+        q25, q50, q75 = (np.nanpercentile(errors, q, axis=0) for q in (25, 50, 75))
+    for i, axis in enumerate("xyz"):
+        for label, q in (("median", q50), ("q25", q25), ("q75", q75)):
+            rec.send_columns(f"movement/error/{part}/{axis}_{label}", indexes=index,
+                             columns=rr.Scalars.columns(scalars=q[:, i]))
+    for b in FINE_BOXES_M:
+        inside = np.all(np.nan_to_num(errors, nan=np.inf) <= b, axis=2).mean(axis=0)  # no output: outside
+        rec.send_columns(f"movement/inside/{part}/{round(b * 100)}cm", indexes=index,
+                         columns=rr.Scalars.columns(scalars=inside))
+
+
+def _lead(rec, part: str, scores) -> None:
+    """Bars: the share inside each box at every lead time (ms before the transfer)."""
+    hits = np.array([s.lead_hits for s in scores if s.lead_hits is not None])  # (M, L, 2)
+    if hits.size == 0:
+        return
+    for j, b in enumerate(FINE_BOXES_M):
+        rec.log(f"lead/{round(b * 100)}cm/{part}", rr.BarChart(hits[:, :, j].mean(axis=0),
+                                                                abscissa=(1000 * LEAD_CURVE_S).astype(np.float64), widths=40.0),
+                static=True)
+
+
+def _table(rec, part: str, scores) -> None:
+    for k, s in enumerate(scores):
+        rec.set_time("motion", sequence=k)
+        end = [np.nan] * 3 if s.end_error is None else [float(v) for v in s.end_error]
+        rec.log(f"motions/{part}", rr.AnyValues(
+            motion=s.name, end_error_x_m=end[0], end_error_y_m=end[1], end_error_z_m=end[2], in_coarse=s.in_coarse,
+            end_10cm=s.end_inside(0.10), end_15cm=s.end_inside(0.15),
+            convergence_15cm=np.nan if s.convergence[0.15] is None else s.convergence[0.15],
+            lead_0_2_in_15cm=s.lead[0.2][0.15], lead_0_5_in_15cm=s.lead[0.5][0.15]))
+
+
+def dashboard_blueprint(parts: list[str]) -> rrb.Blueprint:
+    """Per-axis error over the movement (a tab per configuration), the share inside the boxes over
+    the movement and against lead time, and the per-motion table."""
+    error_tabs = [rrb.TimeSeriesView(name=f"|error| over the movement: {p} (m)", origin=f"movement/error/{p}")
+                  for p in parts]
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Tabs(*error_tabs, active_tab=0),
+                rrb.TimeSeriesView(name="share inside 10 / 15 cm over the movement", origin="movement/inside"),
+                rrb.Vertical(*[rrb.BarChartView(name=f"share inside {round(b * 100)} cm against ms before the transfer",
+                                                origin=f"lead/{round(b * 100)}cm") for b in FINE_BOXES_M]),
+            ),
+            rrb.DataframeView(name="motions (one row per motion, every configuration)", origin="motions",
+                              query=rrb.archetypes.DataframeQuery(timeline="motion")),
+            row_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline="movement", play_state="paused", expanded=False),
+        rrb.SelectionPanel(expanded=False),
+        rrb.BlueprintPanel(expanded=False),
+        collapse_panels=False,
+    )
