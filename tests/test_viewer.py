@@ -302,3 +302,8 @@ def test_eval_dashboard(tmp_path, otpviz):
     assert sum(c.num_rows for c in chunks["/motions/paper"] if not c.is_static) == 4
     proc = otpviz("eval", motions, "--rrd", tmp_path / "d.txt")
     assert proc.returncode == 2 and "--rrd" in proc.stderr
+    # on recordings, the tracking figures come along
+    proc = otpviz("eval", BUNDLED, "--rrd", tmp_path / "r.rrd")
+    assert proc.returncode == 0, proc.stderr
+    (doc,) = chunks_by_path(tmp_path / "r.rrd")["/tracking"]
+    assert "error_median_m" in str(doc.to_record_batch().to_pylist()) and BUNDLED.stem in str(doc.to_record_batch().to_pylist())

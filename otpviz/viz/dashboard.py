@@ -27,13 +27,16 @@ def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
     parts = {c: rr.escape_entity_path_part(c) for c in result.configs}
     rec = rr.RecordingStream("otpviz", recording_id=f"otpviz-eval-{title}")
     tmp = path.with_name(f".{path.name}.partial")
-    rec.save(str(tmp), default_blueprint=dashboard_blueprint(list(parts.values())))
+    rec.save(str(tmp), default_blueprint=dashboard_blueprint(list(parts.values()), result.tracking is not None))
     try:
         for name, part in parts.items():
             scores = result.scores[name]
             _movement(rec, part, scores)
             _lead(rec, part, scores)
             _table(rec, part, scores)
+        if result.tracking is not None:
+            rec.log("tracking", rr.TextDocument(tracking_markdown(result.tracking), media_type=rr.MediaType.MARKDOWN),
+                    static=True)
         rec.flush()
         rec.disconnect()  # writes the footer
         tmp.replace(path)
@@ -81,9 +84,24 @@ def _table(rec, part: str, scores) -> None:
             lead_0_2_in_15cm=s.lead[0.2][0.15], lead_0_5_in_15cm=s.lead[0.5][0.15]))
 
 
-def dashboard_blueprint(parts: list[str]) -> rrb.Blueprint:
+def tracking_markdown(tracking: dict) -> str:
+    """The end-to-end run's tracking figures, overall and per recording, as a markdown table."""
+    keys = [k for k, v in tracking.items() if k != "recordings" and v is not None]
+
+    def cell(k, v):
+        return "-" if v is None else (f"{100 * v:.1f} cm" if k.endswith("_m") else f"{v:.2f}" if isinstance(v, float) else str(v))
+
+    lines = ["| recording | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|",
+             "| **all** | " + " | ".join(cell(k, tracking[k]) for k in keys) + " |"]
+    for name, fig in tracking.get("recordings", {}).items():
+        lines.append(f"| {name} | " + " | ".join(cell(k, fig.get(k)) for k in keys) + " |")
+    return "\n".join(lines)
+
+
+def dashboard_blueprint(parts: list[str], tracking: bool = False) -> rrb.Blueprint:
     """Per-axis error over the movement (a tab per configuration), the share inside the boxes over
-    the movement and against lead time, and the per-motion table."""
+    the movement and against lead time, the per-motion table, and for recordings the tracking
+    figures."""
     error_tabs = [rrb.TimeSeriesView(name=f"|error| over the movement: {p} (m)", origin=f"movement/error/{p}")
                   for p in parts]
     return rrb.Blueprint(
@@ -94,8 +112,11 @@ def dashboard_blueprint(parts: list[str]) -> rrb.Blueprint:
                 rrb.Vertical(*[rrb.BarChartView(name=f"share inside {round(b * 100)} cm against ms before the transfer",
                                                 origin=f"lead/{round(b * 100)}cm") for b in FINE_BOXES_M]),
             ),
-            rrb.DataframeView(name="motions (one row per motion, every configuration)", origin="motions",
-                              query=rrb.archetypes.DataframeQuery(timeline="motion")),
+            rrb.Horizontal(
+                rrb.DataframeView(name="motions (one row per motion, every configuration)", origin="motions",
+                                  query=rrb.archetypes.DataframeQuery(timeline="motion")),
+                *([rrb.TextDocumentView(name="tracking", origin="tracking")] if tracking else []),
+            ),
             row_shares=[3, 2],
         ),
         rrb.TimePanel(timeline="movement", play_state="paused", expanded=False),
