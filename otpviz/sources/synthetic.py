@@ -372,8 +372,10 @@ def plan_renders(out: Path, fps: float, seed: int, motion: Path | None = None, s
     if suite == "paper":
         return [(out / f"paper_{k + 1:02d}_{name}.db3", lambda n=name, k=k: scenario_motion(n, fps, seed * 1000 + k))
                 for k, name in enumerate(B.PAPER_SUITE)][:count]
-    if dataset is None or not Path(dataset).is_dir():
-        raise DataError(f"{dataset}: --suite dynamic needs --dataset, a folder of motions with _skeleton.npz files")
+    if dataset is None:
+        raise DataError("--suite dynamic needs --dataset DIR, a folder of motions with _skeleton.npz files")
+    if not Path(dataset).is_dir():
+        raise DataError(f"{dataset}: no such folder (--dataset: a folder of motions with _skeleton.npz files)")
     skeletons = dataset_skeletons(Path(dataset))[:count]
     return [(out / f"{p.name.removesuffix('_skeleton.npz')}.db3", lambda p=p: dataset_motion(p, fps)) for p in skeletons]
 
