@@ -163,3 +163,21 @@ def test_loader_errors_name_file_and_problem(tmp_path):
     empty.mkdir()
     with pytest.raises(DataError, match="no motions"):
         find_motion_files([empty])
+
+
+def test_a_recordings_time_span_counts_lost_frames():
+    """The transfer time is checked against the frames' times, not the predictions': a track
+    lost at the end freezes the predictions at an earlier time."""
+    from types import SimpleNamespace
+
+    from otpviz.evaluation.recordings import EvalSink
+    from otpviz.types import TrackStatus
+
+    sink = EvalSink(["paper"], transfer_time=0.9)
+    frozen = PredictionStep(t=0.1, phase=Phase.IDLE)
+    for k in range(10):
+        obs = SimpleNamespace(t=k / 10, status=TrackStatus.LOST if k > 1 else TrackStatus.TRACKING,
+                              delay_ms=0.0, position_robot=None, body_robot=None)
+        sink.on_frame(SimpleNamespace(observation=obs, hand_visible=None, truth=None, chest_truth=None,
+                                      steps={"paper": frozen}))
+    assert sink.span_s == (0.0, 0.9) and sink.frames == 10 and sink.lost == 8

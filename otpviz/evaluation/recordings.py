@@ -37,6 +37,7 @@ class EvalSink:
     body_errors_m: list[float] = field(default_factory=list)
     delays_ms: list[float] = field(default_factory=list)
     frames: int = 0
+    span_s: tuple[float, float] | None = None  # first and last frame time (device clock)
     lost: int = 0
     visible: int = 0
     lost_visible: int = 0
@@ -46,6 +47,7 @@ class EvalSink:
     def on_frame(self, sf: SessionFrame) -> None:
         self.frames += 1
         obs = sf.observation
+        self.span_s = (obs.t if self.span_s is None else self.span_s[0], obs.t)
         lost = obs.status is TrackStatus.LOST
         in_reach = self.transfer_time is not None and self.transfer_time - REACH_WINDOW_S - 1e-6 <= obs.t <= self.transfer_time + 1e-6
         self.lost += lost
@@ -138,10 +140,9 @@ def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Non
     sink = EvalSink(names, transfer_time=ann.transfer_time)
     with RecordingSource(path) as source:
         run(source, build_session(configs, ann), [sink])
-    times = [s.t for s in next(iter(sink.steps.values()), [])]
-    if not times:
+    if sink.span_s is None:
         raise DataError(f"{path}: no depth frames to score")
-    check_transfer_time(ann.transfer_time, times[0], times[-1], ann.path)
+    check_transfer_time(ann.transfer_time, *sink.span_s, ann.path)
     scores = sink.scores(path.stem, ann.reference_otp, ann.transfer_time)
     sink.steps.clear()  # scored here: the traces need not travel back from a worker
     return scores, sink

@@ -12,7 +12,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -59,6 +59,8 @@ class HandTracker:
         self.reanchor_frames, self.reanchor_m = reanchor_frames, reanchor_m
         self._since_anchor = 0
         self.config = config or TrackerConfig()
+        #: the same step, its x_approx held at the seed: for a restart whose mean shift slid off
+        self._at_seed = replace(self.config, approx_search_m=0.005, extremity_weight=0.0)
         self.mount = mount
         self.initializer = initializer or DepthInitializer(mount)
         self.clock = clock
@@ -166,6 +168,13 @@ class HandTracker:
         except TrackingFailure as exc:
             return self._lost(frame, started, f"{failure}: {exc}")
         why = self.initializer.implausible(est.position, self._body)
+        if why and not self.initializer.implausible(start_m, self._body):
+            # mean shift slid off onto the thigh or the forearm: stay at the end of the arm found
+            try:
+                est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, start_m, self._at_seed)
+                why = self.initializer.implausible(est.position, self._body)
+            except TrackingFailure:
+                pass
         if why:  # what the initializer found is not a hand at the end of an arm either
             return self._lost(frame, started, f"{failure}: {why}")
         self._was_lost = False
