@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DEV_SET = ROOT.parent / "shared" / "datasets" / "dynamic-handover" / "dev"
 BUNDLED = ROOT / "recordings" / "standing_handover.db3"
-ENV = dict(os.environ, CI="1")  # no analytics from the SDK or the viewer
+ENV = dict(os.environ, CI="1", PYTHONFAULTHANDLER="1")  # no analytics; a crash prints where it happened
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # test helpers (rosbag1_writer)
 
 
