@@ -122,3 +122,14 @@ def test_an_unreachable_scheduler_is_one_line(otpviz, one_line_error, motions):
     one_line_error(otpviz("eval", motions, "--scheduler", "tcp://127.0.0.1:9"), "--scheduler", "cannot connect")
     one_line_error(otpviz("eval", motions, "--scheduler", "nonsense"), "--scheduler")
     one_line_error(otpviz("eval", motions, "--workers", "0"), "--workers")
+
+
+def test_recordings_of_the_same_name_in_two_folders_both_count(otpviz, tmp_path):
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        for f in (BUNDLED, BUNDLED.with_suffix(".json")):
+            shutil.copy(f, tmp_path / folder / f.name)
+    proc = otpviz("eval", tmp_path / "a", tmp_path / "b", "--json", tmp_path / "out.json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads((tmp_path / "out.json").read_text())
+    assert data["n_motions"] == 2 and data["tracking"]["frames"] == 2 * json.loads(BUNDLED.with_suffix(".json").read_text())["n_frames"]

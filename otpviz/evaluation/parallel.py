@@ -3,8 +3,8 @@ cluster of worker processes on 127.0.0.1 or on an existing scheduler, or in this
 cluster would cost more than it saves. Results come back in the items' order, whatever order the
 tasks finish in, so any number of workers gives identical figures.
 
-A task that fails on its input (a corrupt recording among good ones) is reported by name and the
-others complete. Ctrl-C cancels the tasks and closes the local cluster.
+A task that fails on its input (a corrupt recording among good ones) is reported by its index and
+name, and the others complete. Ctrl-C cancels the tasks and closes the local cluster.
 """
 
 from __future__ import annotations
@@ -18,24 +18,22 @@ from dataclasses import dataclass
 from otpviz.outputs import OutputError
 from otpviz.sidecars import DataError
 
-#: what a task may fail with on its input; anything else is a bug and stops the batch
-INPUT_ERRORS: tuple[type[BaseException], ...] = (DataError, OutputError)
-
-
 class SchedulerError(Exception):
     """The Dask scheduler named on the command line cannot be reached (one line)."""
 
 
 @dataclass(frozen=True)
 class Failure:
+    index: int  # of the item in the batch
     name: str
     message: str
 
 
 def input_errors() -> tuple[type[BaseException], ...]:
+    """What a task may fail with on its input; anything else is a bug and stops the batch."""
     from otpviz.sources.realsense import SourceError
 
-    return INPUT_ERRORS + (SourceError,)
+    return DataError, OutputError, SourceError
 
 
 def default_workers() -> int:
@@ -52,9 +50,10 @@ def fan_out(
     names: Sequence[str],
     workers: int = 1,
     scheduler: str | None = None,
-    on_done: Callable[[str], None] | None = None,
+    on_done: Callable[[int], None] | None = None,
 ) -> tuple[list, list[Failure]]:
-    """``[fn(item) for item in items]`` (None where it failed) and the failures, by name.
+    """``[fn(item) for item in items]`` (None where it failed) and the failures, in the items'
+    order; ``on_done(k)`` as item k completes (``names`` label the tasks and the failures).
     ``scheduler``: the address of a running Dask scheduler; else ``workers`` local worker
     processes (1: in this process, no cluster)."""
     if scheduler is None and (workers <= 1 or len(items) <= 1):
@@ -81,14 +80,14 @@ def connect(scheduler: str):
 
 def _serial(fn, items, names, on_done):
     results, failures = [], []
-    for item, name in zip(items, names):
+    for k, (item, name) in enumerate(zip(items, names)):
         try:
             results.append(fn(item))
         except input_errors() as exc:
             results.append(None)
-            failures.append(Failure(name, str(exc)))
+            failures.append(Failure(k, name, str(exc)))
         if on_done is not None:
-            on_done(name)
+            on_done(k)
     return results, failures
 
 
@@ -105,9 +104,9 @@ def _on(client, fn, items, names, on_done):
             try:
                 results[k] = future.result()
             except input_errors() as exc:
-                failures[k] = Failure(names[k], str(exc))
+                failures[k] = Failure(k, names[k], str(exc))
             if on_done is not None:
-                on_done(names[k])
+                on_done(k)
     except BaseException:
         client.cancel(futures)
         raise
@@ -115,7 +114,7 @@ def _on(client, fn, items, names, on_done):
 
 
 def render_all(jobs: list, intr, fps: float, seed: int, workers: int = 1, scheduler: str | None = None,
-               on_done: Callable[[str], None] | None = None) -> tuple[int, list[Failure]]:
+               on_done: Callable[[int], None] | None = None) -> tuple[int, list[Failure]]:
     """Render the ``(out, motion maker)`` jobs of :func:`otpviz.sources.synthetic.plan_renders`,
     one task each; (frames written, failures)."""
     from otpviz.sources.synthetic import render_job

@@ -71,10 +71,8 @@ class EvalSink:
         pass
 
     def scores(self, name: str, reference_otp: np.ndarray, transfer_time: float):
-        """Every configuration's score (also kept as ``scores_``)."""
-        self.scores_ = {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time)
-                        for c in self.configs}
-        return self.scores_
+        return {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time)
+                for c in self.configs}
 
     def merge(self, other: EvalSink) -> None:
         """Pool another recording's tracking figures into these."""
@@ -155,13 +153,13 @@ def evaluate_recordings(
     """Every recording end to end, one task each (see :mod:`otpviz.evaluation.parallel`)."""
     from otpviz.evaluation.parallel import fan_out
 
-    by_name = {p.stem: p for p in recordings}
-    per_item, failures = fan_out(functools.partial(evaluate_recording, configs=configs), recordings, list(by_name),
-                                 workers, scheduler, None if on_recording is None else (lambda n: on_recording(by_name[n])))
-    result = collect(list(by_name), configs, [None if r is None else r[0] for r in per_item], failures)
+    names = [p.stem for p in recordings]
+    per_item, failures = fan_out(functools.partial(evaluate_recording, configs=configs), recordings, names, workers,
+                                 scheduler, None if on_recording is None else (lambda k: on_recording(recordings[k])))
+    result = collect(names, configs, [None if r is None else r[0] for r in per_item], failures)
     tracking = EvalSink([c.name for c in configs])
     per_recording = {}
-    for name, r in zip(by_name, per_item):
+    for name, r in zip(names, per_item):
         if r is not None:
             tracking.merge(r[1])
             per_recording[name] = r[1].tracking()

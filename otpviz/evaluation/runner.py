@@ -66,11 +66,12 @@ def score_one(motion: Motion, configs: list) -> dict[str, MotionScore] | None:
 
 
 def collect(names: list[str], configs: list, per_item: list, failures=()) -> EvalResult:
-    """An EvalResult from :func:`score_one`'s results, in the items' order."""
+    """An EvalResult from :func:`score_one`'s results, in the items' order (``failures`` index
+    the items that could not be scored)."""
     scores: dict[str, list[MotionScore]] = {c.name: [] for c in configs}
-    skipped, failed = [], {f.name for f in failures}
-    for name, result in zip(names, per_item):
-        if name in failed:
+    skipped, failed = [], {f.index for f in failures}
+    for k, (name, result) in enumerate(zip(names, per_item)):
+        if k in failed:
             continue
         if result is None:
             skipped.append(name)
@@ -98,18 +99,19 @@ def evaluate(
 ) -> EvalResult:
     """Score each config on each valid motion; invalid motions are skipped and named. Fanned out
     on ``workers`` local processes or a Dask ``scheduler``, in chunks of MOTIONS_PER_TASK."""
-    from otpviz.evaluation.parallel import fan_out
+    from otpviz.evaluation.parallel import Failure, fan_out
 
     motions = list(motions)
-    chunks = [motions[k : k + MOTIONS_PER_TASK] for k in range(0, len(motions), MOTIONS_PER_TASK)]
-    labels = [f"{c[0].name}..{c[-1].name}" for c in chunks]
+    n = MOTIONS_PER_TASK
+    chunks = [motions[k : k + n] for k in range(0, len(motions), n)]
 
-    def done(label):
-        if on_motion is not None:
-            for m in chunks[labels.index(label)]:
-                on_motion(m)
+    def done(k: int) -> None:
+        for m in chunks[k] if on_motion is not None else ():
+            on_motion(m)
 
-    per_chunk, failures = fan_out(functools.partial(_score_chunk, configs=configs), chunks, labels, workers, scheduler,
-                                  on_done=done)
+    per_chunk, failed = fan_out(functools.partial(_score_chunk, configs=configs), chunks,
+                                [f"{c[0].name}..{c[-1].name}" for c in chunks], workers, scheduler, on_done=done)
     per_item = [r for chunk, result in zip(chunks, per_chunk) for r in (result or [None] * len(chunk))]
+    # a chunk that failed: each of its motions did
+    failures = [Failure(f.index * n + j, m.name, f.message) for f in failed for j, m in enumerate(chunks[f.index])]
     return collect([m.name for m in motions], configs, per_item, failures)
