@@ -86,6 +86,11 @@ def ray_table(intr: Intrinsics) -> np.ndarray:
     return table
 
 
+def within(a: np.ndarray, lohi: tuple[float, float]) -> np.ndarray:
+    """Where ``a`` lies in the closed interval ``lohi``."""
+    return (a >= lohi[0]) & (a <= lohi[1])
+
+
 def project(intr: Intrinsics, point_m: np.ndarray) -> tuple[float, float] | None:
     """Pixel (u, v) of a camera-frame point, or None behind the camera."""
     x, y, z = (float(c) for c in point_m)
@@ -129,6 +134,13 @@ class CameraMount:
     def rotation(self) -> np.ndarray:
         """3x3 rotation taking camera-frame vectors to the robot frame."""
         return self._rotation
+
+    def robot_rays(self, rays: np.ndarray) -> np.ndarray:
+        """(..., 3) float32 robot-frame offsets from the camera per meter of camera depth, for
+        camera rays (..., 2) from :func:`ray_table`: a point at depth z (m) lies at
+        ``position_m + z * ray`` (one matmul per camera, not per frame)."""
+        cam = np.concatenate([rays, np.ones(rays.shape[:-1] + (1,), np.float32)], axis=-1)
+        return (cam @ self._rotation.T).astype(np.float32)
 
     def to_robot(self, points_cam: np.ndarray) -> np.ndarray:
         """Camera-frame points (..., 3) to the robot frame."""

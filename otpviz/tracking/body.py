@@ -25,7 +25,7 @@ from enum import Enum
 import cv2
 import numpy as np
 
-from otpviz.geometry import CameraMount, Intrinsics, ray_table
+from otpviz.geometry import CameraMount, Intrinsics, ray_table, within
 from otpviz.tracking.hand import depth_to_meters
 
 
@@ -81,6 +81,7 @@ class BodyEstimate:
     status: BodyStatus
     chest: np.ndarray | None = None
     velocity: np.ndarray | None = None  # of the chest, horizontal (z = 0)
+    standing: bool = False  # slower than the config's still_mps
     heading: np.ndarray | None = None  # unit horizontal vector the person faces
     height_m: float | None = None
     left_shoulder: np.ndarray | None = None
@@ -134,7 +135,7 @@ class BodyTracker:
         k = self.stride(intr)
         z = block_min_depth(depth, depth_scale, k)
         pts = self._robot_rays(intr) * z[..., None] + self._origin
-        inside = (z > 0) & _within(pts[..., 0], cfg.x_m) & _within(pts[..., 1], cfg.y_m) & _within(pts[..., 2], cfg.z_m)
+        inside = (z > 0) & within(pts[..., 0], cfg.x_m) & within(pts[..., 1], cfg.y_m) & within(pts[..., 2], cfg.z_m)
         jump = np.zeros_like(inside)
         jump[:, 1:] |= np.abs(np.diff(z, axis=1)) > cfg.edge_m
         jump[1:, :] |= np.abs(np.diff(z, axis=0)) > cfg.edge_m
@@ -183,7 +184,7 @@ class BodyTracker:
             front = np.median(body[band], axis=0)
             ray = front[:2] - np.asarray(self.mount.position_m[:2])
             chest = np.array([*(front[:2] + cfg.torso_depth_m * ray / max(np.linalg.norm(ray), 1e-6)), cfg.chest_ratio * height])
-            if reaching and predicted is not None and float(np.hypot(*last.velocity[:2])) < cfg.still_mps:
+            if reaching and predicted is not None and last.standing:
                 # a person standing still while reaching stays where they are: the arm in front
                 # hides part of the torso and would pull its median sideways
                 chest[:2] = predicted[:2]
@@ -193,6 +194,7 @@ class BodyTracker:
         self._push(t, chest)
         est.chest = chest
         est.velocity = self._velocity()
+        est.standing = float(np.hypot(est.velocity[0], est.velocity[1])) < cfg.still_mps
         est.heading = self._update_heading(chest, est.velocity)
         right = est.right
         up = cfg.shoulder_ratio * height - chest[2]
@@ -212,8 +214,7 @@ class BodyTracker:
         if self._rays_for != intr:
             k = self.stride(intr)
             rays = ray_table(intr)[k // 2 :: k, k // 2 :: k][: intr.height // k, : intr.width // k]
-            cam = np.concatenate([rays, np.ones(rays.shape[:2] + (1,), np.float32)], axis=-1)
-            self._rays, self._rays_for = (cam @ self.mount.rotation.T).astype(np.float32), intr
+            self._rays, self._rays_for = self.mount.robot_rays(rays), intr
         return self._rays
 
     def _pick(self, big: list[int], labels: np.ndarray, pts: np.ndarray, stats) -> int | None:
@@ -305,6 +306,3 @@ def block_min_depth(depth: np.ndarray, depth_scale: float, k: int) -> np.ndarray
     z[~np.isfinite(z)] = 0.0
     return z
 
-
-def _within(a: np.ndarray, lohi: tuple[float, float]) -> np.ndarray:
-    return (a >= lohi[0]) & (a <= lohi[1])

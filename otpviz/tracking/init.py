@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from otpviz.geometry import CameraMount, deproject_pixel, ray_table
+from otpviz.geometry import CameraMount, deproject_pixel, ray_table, within
+from otpviz.tracking.body import BodyStatus
 from otpviz.tracking.hand import depth_to_meters
 from otpviz.types import HANDS, Frame
 
@@ -171,7 +172,7 @@ class DepthInitializer(Initializer):
         z = depth_to_meters(frame.depth[::k, ::k], frame.depth_scale)
         robot = self._robot_rays(frame.intrinsics) * z[..., None] + np.asarray(self.mount.position_m, np.float32)
         vol = self.volume
-        inside = (z > 0) & _within(robot[..., 0], vol.x_m) & _within(robot[..., 1], vol.y_m) & _within(
+        inside = (z > 0) & within(robot[..., 0], vol.x_m) & within(robot[..., 1], vol.y_m) & within(
             robot[..., 2], vol.z_m
         )
         # cut the mask at depth discontinuities so touching-in-the-image surfaces separate
@@ -203,9 +204,7 @@ class DepthInitializer(Initializer):
         depth z (m) along it is the robot-frame offset from the camera (one matmul per camera)."""
         if self._rays_for != intr:
             k = self._k(intr)
-            rays = ray_table(intr)[::k, ::k]
-            cam = np.concatenate([rays, np.ones(rays.shape[:2] + (1,), np.float32)], axis=-1)
-            self._rays, self._rays_for = (cam @ self.mount.rotation.T).astype(np.float32), intr
+            self._rays, self._rays_for = self.mount.robot_rays(ray_table(intr)[::k, ::k]), intr
         return self._rays
 
     def body_position(self, frame: Frame) -> np.ndarray | None:
@@ -216,7 +215,7 @@ class DepthInitializer(Initializer):
 
     def _chest(self, pts: np.ndarray) -> np.ndarray | None:
         # medians: an arm reaching across the chest band is a minority of its points
-        band = pts[_within(pts[:, 2], self.chest_band_m)]
+        band = pts[within(pts[:, 2], self.chest_band_m)]
         if len(band) < 10:
             return None
         return np.array([np.median(band[:, 0]), np.median(band[:, 1]) + 0.1, np.median(band[:, 2])])
@@ -233,7 +232,7 @@ class DepthInitializer(Initializer):
         tracked body otherwise, only a hand that is clearly more the end of the arm than
         ``current`` (camera frame, the tracked hand) counts, by ``better_by_m`` of the score."""
         try:
-            if not _usable(body) or _standing(body):
+            if not _usable(body) or body.standing:
                 return self._tip(frame, strict=True)
         except InitError:
             if not _usable(body):
@@ -403,16 +402,8 @@ class AsyncInitializer(Initializer):
         return job
 
 
-def _standing(body) -> bool:
-    """Whether the tracked person stands (about) still."""
-    return body.velocity is not None and float(np.hypot(body.velocity[0], body.velocity[1])) < 0.3
-
-
 def _usable(body) -> bool:
     """Whether a body estimate has what :meth:`DepthInitializer.hand_on_body` needs: a chest
     measured in this frame (a predicted one, for a torso cut by the image edge, is too rough)."""
-    return body is not None and body.status.value == "tracked" and body.mask is not None and body.heading is not None
+    return body is not None and body.status is BodyStatus.TRACKED and body.mask is not None and body.heading is not None
 
-
-def _within(a: np.ndarray, lohi: tuple[float, float]) -> np.ndarray:
-    return (a >= lohi[0]) & (a <= lohi[1])
