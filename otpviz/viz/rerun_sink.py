@@ -65,6 +65,7 @@ class RerunSink:
         self.rec, self.configs, self.mount = rec, configs, mount
         self.window_s, self.every = window_s, every
         self._logged = 0
+        self._heavy = True  # whether this frame logs the heavy streams
         #: each configuration's entity path part: names such as fix+lin+tf are escaped
         self._part = {name: rr.escape_entity_path_part(name) for name in configs}
         self._span: list[tuple[int, float]] = []  # (frame, sensor time) of the first and last frame
@@ -198,10 +199,10 @@ class RerunSink:
                 rec.log(f"world/body/{path}", rr.Points3D.from_fields(positions=_NONE))
             rec.log("world/body/heading", rr.Arrows3D.from_fields(vectors=_NONE, origins=_NONE))
         else:
-            pts = body.points[body.mask]
             rec.log("world/body/chest", rr.Points3D.from_fields(positions=body.chest[None]))
             rec.log("world/body/shoulders", rr.Points3D.from_fields(positions=np.stack([body.left_shoulder, body.right_shoulder])))
             if self._heavy:
+                pts = body.points[body.mask]
                 rec.log("world/body/points", rr.Points3D.from_fields(positions=pts[:: max(1, len(pts) // BODY_MAX_POINTS)]))
             rec.log("world/body/heading", rr.Arrows3D.from_fields(
                 origins=body.chest[None], vectors=np.array([[*(0.4 * body.heading), 0.0]])))
@@ -307,7 +308,7 @@ class RerunSink:
 
 
 def tracker_state(obs) -> str:
-    """The tracker's lane: initializing (no observation yet), tracked, lost, re-anchored."""
+    """The tracker's lane: initialized, tracked, lost, re-anchored."""
     if obs.status is TrackStatus.LOST:
         return "lost"
     if "reanchored" in obs.events:
