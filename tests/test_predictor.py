@@ -8,7 +8,8 @@ import pytest
 from otpviz.evaluation.synthetic import StaticHandoverParams, static_handover
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, resolve_configs
 from otpviz.prediction.minjerk import minjerk_position
-from otpviz.prediction.otp import OTPPredictor, PredictorConfig, least_squares_velocity, static_otp
+from otpviz.kinematics import least_squares_velocity
+from otpviz.prediction.otp import OTPPredictor, PredictorConfig, static_otp
 from otpviz.types import Event, Phase
 
 ROBOT = np.array([0.0, 0.0, 1.1])

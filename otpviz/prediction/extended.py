@@ -30,8 +30,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.prediction.minjerk import minjerk_progress
-from otpviz.prediction.otp import check_observation, least_squares_velocity
+from otpviz.prediction.otp import check_observation
 from otpviz.types import Event, Phase, PredictionStep
 
 
@@ -230,7 +231,7 @@ class ExtendedPredictor:
         # to where it was at the onset (a tracked chest shifts when the arm hides the torso)
         self.rel.add(t, hand - (c if self.reach_chest is None else self.reach_chest))
         rel, v_rel = self.rel.last, self.rel.velocity()
-        _push(self.rel_history, (t, rel, float(np.linalg.norm(v_rel))), self.config.history_s)
+        push_window(self.rel_history, (t, rel, float(np.linalg.norm(v_rel))), self.config.history_s)
         return c, v_c, rel, v_rel
 
     def _walking_step(self, hand, c, v_c, events):
@@ -310,7 +311,7 @@ class ExtendedPredictor:
         v = self.hand.velocity()
         to_otp = prediction - hand
         dist = float(np.linalg.norm(to_otp))
-        _push(self.closing, (self.t_last, float(v @ to_otp) / max(dist, 1e-6)), cfg.end_fast_window_s)
+        push_window(self.closing, (self.t_last, float(v @ to_otp) / max(dist, 1e-6)), cfg.end_fast_window_s)
         to_robot = self.robot[:2] - hand[:2]
         near = float(np.linalg.norm(to_robot))
         if near > cfg.end_near_robot_m or len(self.hand.samples) < 3:
@@ -338,9 +339,3 @@ class ExtendedPredictor:
         self.tf = max(self.t0 + cfg.default_reach_s, t + self.dt)
         self.max_speed = 0.0
 
-
-def _push(history: deque, item: tuple, span_s: float) -> None:
-    """Append ``(t, ...)`` and drop what is older than ``span_s`` before it."""
-    history.append(item)
-    while history[0][0] < item[0] - span_s:
-        history.popleft()

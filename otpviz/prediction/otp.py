@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.prediction.minjerk import integrate, invert_minjerk, weight_linear, weight_quadratic
 from otpviz.types import Event, Phase, PredictionStep
 
@@ -70,21 +71,6 @@ class PredictorConfig:
 #: a velocity window counts as full when its samples span this much less than it (the sampling
 #: jitter of timestamps rounded to 0.1 ms: 5 samples at 30 Hz span 0.1333 s of the 0.14 s window)
 VELOCITY_SPAN_SLACK_S = 0.01
-
-
-def least_squares_velocity(samples) -> np.ndarray:
-    """Slope (m/s) of the least-squares line through ``samples``, a sequence of
-    ``(t, x, y, z)`` tuples (s, m). Plain floats: this runs on every frame of every config."""
-    n = len(samples)
-    if n < 2:
-        return np.zeros(3)
-    t_mean = sum(s[0] for s in samples) / n
-    dts = [s[0] - t_mean for s in samples]
-    denom = sum(d * d for d in dts)
-    if denom <= 0.0:
-        return np.zeros(3)
-    # sum(dt) == 0, so the position means drop out of the slope
-    return np.array([sum(d * s[i] for d, s in zip(dts, samples)) / denom for i in (1, 2, 3)])
 
 
 def check_observation(t, hand_position, t_last: float) -> tuple[float, np.ndarray]:
@@ -169,9 +155,7 @@ class OTPPredictor:
         ``body_position``: the human's chest (m), if tracked; used once, at t_0."""
         t, x = check_observation(t, hand_position, self._samples[-1][0] if self._samples else -math.inf)
         sample = (t, *x.tolist())
-        self._samples.append(sample)
-        while self._samples[0][0] < t - self.config.velocity_window_s:
-            self._samples.popleft()
+        push_window(self._samples, sample, self.config.velocity_window_s)
         v = least_squares_velocity(self._samples)
         speed = math.hypot(*v.tolist())
 

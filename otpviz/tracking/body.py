@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from otpviz.geometry import CameraMount, Intrinsics, ray_table, within
+from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.tracking.hand import depth_to_meters
 
 
@@ -191,7 +192,7 @@ class BodyTracker:
             self._measured_t = t
         if cut:
             est.status, est.reason = BodyStatus.PARTIAL, "the torso is cut by the edge of the image"
-        self._push(t, chest)
+        push_window(self._chests, (t, *chest.tolist()), self.config.velocity_window_s)
         est.chest = chest
         est.velocity = self._velocity()
         est.standing = float(np.hypot(est.velocity[0], est.velocity[1])) < cfg.still_mps
@@ -253,14 +254,7 @@ class BodyTracker:
         v = self._velocity()
         return np.asarray(last) + v * (t - t_last)
 
-    def _push(self, t: float, chest: np.ndarray) -> None:
-        self._chests.append((t, *chest.tolist()))
-        while self._chests[0][0] < t - self.config.velocity_window_s:
-            self._chests.popleft()
-
     def _velocity(self) -> np.ndarray:
-        from otpviz.prediction.otp import least_squares_velocity
-
         v = least_squares_velocity(self._chests)
         v[2] = 0.0
         return v

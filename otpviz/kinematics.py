@@ -1,0 +1,30 @@
+"""Time series of points: sliding windows of ``(t, x, y, z)`` samples (s, m) and their
+least-squares velocity, shared by the body tracker and the predictors."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+
+def push_window(history: deque, item: tuple, span_s: float) -> None:
+    """Append ``(t, ...)`` and drop what is older than ``span_s`` before it."""
+    history.append(item)
+    while history[0][0] < item[0] - span_s:
+        history.popleft()
+
+
+def least_squares_velocity(samples) -> np.ndarray:
+    """Slope (m/s) of the least-squares line through ``samples``, a sequence of
+    ``(t, x, y, z)`` tuples (s, m). Plain floats: this runs on every frame of every config."""
+    n = len(samples)
+    if n < 2:
+        return np.zeros(3)
+    t_mean = sum(s[0] for s in samples) / n
+    dts = [s[0] - t_mean for s in samples]
+    denom = sum(d * d for d in dts)
+    if denom <= 0.0:
+        return np.zeros(3)
+    # sum(dt) == 0, so the position means drop out of the slope
+    return np.array([sum(d * s[i] for d, s in zip(dts, samples)) / denom for i in (1, 2, 3)])
