@@ -163,7 +163,6 @@ def eval_cmd(
     """Score predictor configurations with the paper's protocol: on motion files, or end to end
     (depth -> tracker -> predictors) on recordings. A motion or recording that cannot be read is
     named, the others are scored, and the exit code is 1."""
-    from otpviz.evaluation.batch import collect_inputs, evaluate_inputs
     from otpviz.evaluation.report import format_csv, format_table
     from otpviz.prediction.configs import describe_configs, resolve_configs
     from otpviz.viz.dashboard import write_dashboard
@@ -175,14 +174,8 @@ def eval_cmd(
         raise UserError("nothing to score: pass motion CSVs, recordings or folders of them (see otpviz eval --help)")
     configs = resolve_configs(config)
     outs = [json_out, csv_out, check_suffix(rrd_out, ".rrd", "--rrd")]
-    check_outputs(outs, paths, force)  # before reading anything
-    kind, items, inputs = collect_inputs(paths)
-    check_outputs(outs, inputs, force)
-    label = f"{plural(len(items), kind)} x {plural(len(configs), 'config')}"
-    check_workers(workers, scheduler)
-    with typer.progressbar(length=len(items), label=label, file=sys.stderr) as bar:
-        result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
-    report_failures(result.failures)
+    kind, result = _score(paths, configs, outs, force, workers, scheduler,
+                          lambda n, kind: f"{plural(n, kind)} x {plural(len(configs), 'config')}")
     if result.skipped:
         typer.echo(f"skipped as invalid: {', '.join(result.skipped)}", err=True)
     if result.n_motions == 0:
@@ -208,26 +201,35 @@ def sweep_cmd(
     force: ForceOpt = False,
 ) -> None:
     """Score a grid of a configuration's parameter values with the eval protocol, best first."""
-    from otpviz.evaluation.batch import collect_inputs, evaluate_inputs
     from otpviz.evaluation.sweep import check_metric, format_sweep, grid, ranked, sweep_csv, sweep_json
     from otpviz.prediction.configs import resolve_configs
 
     configs = resolve_configs(grid(config, settings))
     check_metric(metric)
-    check_outputs([json_out, csv_out], paths, force)
-    kind, items, inputs = collect_inputs(paths)
-    check_outputs([json_out, csv_out], inputs, force)
-    check_workers(workers, scheduler)
-    with typer.progressbar(length=len(items), label=f"{plural(len(configs), 'point')} x {plural(len(items), kind)}",
-                           file=sys.stderr) as bar:
-        result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
-    report_failures(result.failures)
+    _, result = _score(paths, configs, [json_out, csv_out], force, workers, scheduler,
+                       lambda n, kind: f"{plural(len(configs), 'point')} x {plural(n, kind)}")
     rows = ranked(result, metric)
     typer.echo(format_sweep(rows, metric))
     write_output(json_out, lambda: json.dumps(sweep_json(rows, metric, result), indent=1) + "\n")
     write_output(csv_out, lambda: sweep_csv(rows))
     if result.failures:
         raise typer.Exit(1)
+
+
+def _score(paths, configs, outs, force: bool, workers, scheduler, label):
+    """(kind, EvalResult) of eval and sweep: the outputs checked before anything is read and then
+    against every input found, the inputs scored under a progress bar labelled
+    ``label(count, kind)``, the unreadable ones reported."""
+    from otpviz.evaluation.batch import collect_inputs, evaluate_inputs
+
+    check_outputs(outs, paths, force)
+    kind, items, inputs = collect_inputs(paths)
+    check_outputs(outs, inputs, force)
+    check_workers(workers, scheduler)
+    with typer.progressbar(length=len(items), label=label(len(items), kind), file=sys.stderr) as bar:
+        result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
+    report_failures(result.failures)
+    return kind, result
 
 
 @command("synth")
