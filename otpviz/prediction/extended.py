@@ -338,4 +338,3 @@ class ExtendedPredictor:
         self.reach_chest = self.body.last.copy()
         self.tf = max(self.t0 + cfg.default_reach_s, t + self.dt)
         self.max_speed = 0.0
-

@@ -299,4 +299,3 @@ def block_min_depth(depth: np.ndarray, depth_scale: float, k: int) -> np.ndarray
     z = cv2.erode(z, np.ones((k, k), np.uint8), anchor=(0, 0))[: h * k : k, : w * k : k]
     z[~np.isfinite(z)] = 0.0
     return z
-

@@ -406,4 +406,3 @@ def _usable(body) -> bool:
     """Whether a body estimate has what :meth:`DepthInitializer.hand_on_body` needs: a chest
     measured in this frame (a predicted one, for a torso cut by the image edge, is too rough)."""
     return body is not None and body.status is BodyStatus.TRACKED and body.mask is not None and body.heading is not None
-
