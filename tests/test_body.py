@@ -139,3 +139,31 @@ def test_hand_visibility_rule():
     clean, _ = renderer.render(body_mesh(back))
     assert not hand_visible(SMALL, MOUNT, clean, hand_center(back), 6.0)
     assert not hand_visible(SMALL, MOUNT, clean, np.array([3.0, 1.0, 1.0]), 6.0)  # far outside the view
+
+
+def test_a_leg_continues_below_a_knee_and_a_thigh_lies_inwards_of_a_hanging_hand():
+    from otpviz.tracking.init import _on_leg
+
+    axis = np.array([0.0, 1.6, 1.25])  # the chest: the body's vertical axis
+    knee = np.array([0.1, 1.35, 0.5])  # a knee forwards in a stride
+    shin = np.array([knee + [0.0, 0.01 * i, -0.13 - 0.03 * i] for i in range(5)])
+    assert _on_leg(shin, knee, axis)
+    hand = np.array([-0.3, 1.6, 0.8])  # hanging beside the hip, 0.3 m out from the axis
+    thigh = np.array([hand + [0.04, -0.02, -0.13 - 0.03 * i] for i in range(5)])  # 4 cm inwards
+    assert not _on_leg(thigh, hand, axis)
+    assert not _on_leg(np.empty((0, 3)), hand, axis)
+
+
+def test_a_re_anchor_never_takes_the_other_hand_swinging_forwards():
+    """Walking, the left hand swings 0.45 m ahead of the chest, where a right hand reaching
+    across the body would be. A fresh search may take such a hand; a re-anchor of a tracked
+    right hand may not."""
+    from otpviz.tracking.body import BodyEstimate
+
+    chest = np.array([0.0, 1.6, 1.25])
+    body = BodyEstimate(t=0.0, status=BodyStatus.TRACKED, chest=chest, heading=np.array([0.0, -1.0]),
+                        right_shoulder=chest + [-0.17, 0.0, 0.16], left_shoulder=chest + [0.17, 0.0, 0.16])
+    left_hand = (chest + [0.15, -0.45, -0.25])[None]  # 0.15 m to the left
+    init = DepthInitializer(MOUNT)
+    assert init._arm_score(body, left_hand, "right")[0][0]
+    assert not init._arm_score(body, left_hand, "right", across=False)[0][0]

@@ -13,7 +13,8 @@ from otpviz.geometry import CameraMount, Intrinsics, project
 from otpviz.sources import body as B
 from otpviz.sources.annotations import read_annotation, write_annotation
 from otpviz.sources.realsense import LiveSource, RecordingSource, RecordingWriter, SourceError
-from otpviz.sources.synthetic import MeshBuilder, NoiseModel, Renderer, body_mesh, hand_center, scenario_motion, write_recording
+from otpviz.sources.synthetic import (RENDER_AFTER_TRANSFER_S, MeshBuilder, NoiseModel, Renderer, body_mesh, hand_center,
+                                     scenario_motion, write_recording)
 
 SMALL = Intrinsics.d435_depth(424, 240)
 
@@ -240,6 +241,9 @@ def test_synth_from_a_dataset_skeleton(dev_set, tmp_path):
     assert meta["transfer_time"] == pytest.approx(src["transfer_time"])
     assert np.linalg.norm(np.subtract(meta["reference_otp"], src["reference_otp"])) < 0.1
     assert meta["n_frames"] == len(meta["hand_truth"]) and meta["fps"] == 15
+    # rendered up to half a second after the transfer, not while the person walks on out of view
+    last_t = meta["hand_truth"][-1][0]
+    assert src["transfer_time"] + RENDER_AFTER_TRANSFER_S - 1 / 15 < last_t <= src["transfer_time"] + RENDER_AFTER_TRANSFER_S + 1e-6
 
 
 def test_paper_suite_lists_19_recordings():

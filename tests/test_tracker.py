@@ -421,3 +421,38 @@ def test_async_initializer_passes_reanchoring_and_checks_through():
         for obs in tracker.process(f) + tracker.flush():
             events += obs.events
     assert "reanchored" in events
+
+
+def test_a_flying_pixel_in_front_of_the_hand_is_not_the_seed():
+    """Stereo depth puts lone pixels between a silhouette and the wall behind it. One lying
+    nearer the predicted position than the hand's surface would be the seed of a one-point region;
+    the seed is taken on a surface instead."""
+    hand = POSES[0]
+    depth = units(hand, VGA)
+    predicted = hand + [0.0, 0.0, -0.08]  # in front of the hand, towards the camera
+    u, v = (int(round(c)) for c in project(VGA, predicted))
+    depth[v, u] = int(round((predicted[2] + 0.005) / DEPTH_SCALE))
+    est = locate_hand(depth, DEPTH_SCALE, VGA, predicted, TrackerConfig())
+    assert np.linalg.norm(est.position - hand) < 0.01
+    assert len(est.region) > 100
+
+
+@pytest.mark.parametrize("k", range(len(POSES)))
+def test_the_shoulder_pulls_the_estimate_towards_the_end_of_the_arm(k):
+    """A forearm with no hand, from a seed 10 cm up it, with no help from where the region's
+    sphere cuts it: x_approx is never nearer the shoulder for knowing it, and where the forearm's
+    edges tie (the second pose) the shoulder decides for the end."""
+    end = POSES[k]
+    shoulder = np.array([0.2, -0.05, 1.6])
+    elbow = 0.5 * (shoulder + end) + [0.05, 0.1, 0.05]
+    scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
+    scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035)
+    depth = np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
+    cfg = TrackerConfig(extremity_weight=0.0)
+    start = end + 0.10 * (elbow - end) / np.linalg.norm(elbow - end)
+    blind = locate_hand(depth, DEPTH_SCALE, VGA, start, cfg)
+    told = locate_hand(depth, DEPTH_SCALE, VGA, start, cfg, shoulder)
+    assert np.linalg.norm(told.approx - shoulder) >= np.linalg.norm(blind.approx - shoulder)
+    assert np.linalg.norm(told.position - end) <= np.linalg.norm(blind.position - end) + 1e-6
+    if k == 1:
+        assert np.linalg.norm(told.position - end) < np.linalg.norm(blind.position - end) - 0.005

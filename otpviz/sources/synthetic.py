@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from otpviz.sidecars import DataError, read_sidecar
+from otpviz.sidecars import DataError, check_transfer_time, read_sidecar
 from otpviz.geometry import CameraMount, Intrinsics, ray_table
 from otpviz.sources import body as B
 
@@ -267,8 +267,16 @@ def scenario_motion(name: str, fps: float, seed: int) -> SynthMotion:
     )
 
 
+#: a dataset motion is rendered up to this long after its transfer: the end of the reach and the
+#: hand drawing back. The receiver then walks on past the robot and out of the camera's view,
+#: which neither the predictors nor the scoring look at (dev: the hand is out of view in 74 % of
+#: those frames), and which would double the render time.
+RENDER_AFTER_TRANSFER_S = 0.5
+
+
 def dataset_motion(npz_path: Path, fps: float) -> SynthMotion:
-    """A dataset skeleton; its JSON sidecar (``<name>.json`` beside it) gives the reference."""
+    """A dataset skeleton, up to ``RENDER_AFTER_TRANSFER_S`` after its transfer; its JSON sidecar
+    (``<name>.json`` beside it) gives the reference."""
     npz_path = Path(npz_path)
     name = npz_path.name.removesuffix("_skeleton.npz")
     sidecar = npz_path.with_name(f"{name}.json")
@@ -289,6 +297,9 @@ def dataset_motion(npz_path: Path, fps: float) -> SynthMotion:
         human = np.stack([np.interp(t_new, t, flat[:, k]) for k in range(flat.shape[1])], axis=1).reshape(-1, 34, 3)
         t = t_new
     chest = robot[: min(10, len(robot)), B.CHEST].mean(axis=0)
+    check_transfer_time(float(meta["transfer_time"]), float(t[0]), float(t[-1]), sidecar)
+    keep = t <= float(meta["transfer_time"]) + RENDER_AFTER_TRANSFER_S + 1e-6
+    t, human = t[keep], human[keep]
     # the dataset's reference is the hand joint; the ground truth here is the drawn hand's center
     k = min(int(np.searchsorted(t, float(meta["transfer_time"]) - 1e-6)), len(t) - 1)
     reference = np.asarray(meta["reference_otp"], float) + hand_center(human[k]) - human[k, B.R_HAND]

@@ -48,6 +48,11 @@ class TrackerConfig:
     #: times its distance from where the sphere cuts the arm (in region radii): a hand is the
     #: end of its arm, while boundary counts alone tie along a forearm's two parallel edges
     extremity_weight: float = 0.4
+    #: with the arm's shoulder known (a walking person's body track), plus this times the
+    #: candidate's distance from it (in region radii): a hanging hand's region holds the forearm,
+    #: whose edges score as well as the hand's, and mean shift slides up it (dev renders: the last
+    #: 1.0 s p95 from 21 to 11 cm, the pooled median on the paper's suite 1.2 to 1.3 cm)
+    shoulder_weight: float = 0.2
     #: the visible surface lies in front of the hand's center; move x_hand this far along the ray
     surface_to_center_m: float = 0.025
     #: with the person's torso leaving the view, a hand this close to the image's edge (pixels)
@@ -67,6 +72,7 @@ class TrackerConfig:
             "cut_margin_m": 0.0 <= self.cut_margin_m < self.region_radius_m,
             "approx_search_m": 0.0 < self.approx_search_m <= self.region_radius_m,
             "extremity_weight": 0.0 <= self.extremity_weight <= 10.0,
+            "shoulder_weight": 0.0 <= self.shoulder_weight <= 10.0,
             "edge_margin_px": 0 <= self.edge_margin_px <= 1000,
         }
         bad = [k for k, ok in checks.items() if not ok]
@@ -137,9 +143,12 @@ def _deproject_window(depth, depth_scale, rays, cfg, bounds):
 
 
 def locate_hand(
-    depth: np.ndarray, depth_scale: float, intr: Intrinsics, prev_m: np.ndarray, cfg: TrackerConfig
+    depth: np.ndarray, depth_scale: float, intr: Intrinsics, prev_m: np.ndarray, cfg: TrackerConfig,
+    shoulder_m: np.ndarray | None = None,
 ) -> HandEstimate:
-    """Fast path: one tracking step in a window around the projection of ``prev_m``."""
+    """Fast path: one tracking step in a window around the projection of ``prev_m``.
+    ``shoulder_m`` (camera frame), the arm's root where a body tracker knows it: x_approx then
+    also favours points far from it (``shoulder_weight``)."""
     uv = project(intr, prev_m)
     if uv is None:
         raise TrackingFailure("previous hand position is behind the camera")
@@ -157,7 +166,7 @@ def locate_hand(
     px, py, pz = (np.float32(c) for c in prev_m)
     d2 = (X - px) ** 2 + (Y - py) ** 2 + (z - pz) ** 2
     d2[~valid] = np.inf
-    k = int(np.argmin(d2))
+    k = _closest_on_surface(d2, z, valid)
     if d2.flat[k] > cfg.search_radius_m**2:
         raise TrackingFailure(f"no point within {cfg.search_radius_m:.2f} m of the previous hand position")
     ks, kt = divmod(k, X.shape[1])
@@ -168,7 +177,7 @@ def locate_hand(
     X, Y, z, valid = _deproject_window(depth, depth_scale, rays, cfg, bounds)
     d2 = (X - px) ** 2 + (Y - py) ** 2 + (z - pz) ** 2
     d2[~valid] = np.inf
-    k = int(np.argmin(d2))
+    k = _closest_on_surface(d2, z, valid)
     sx, sy, sz = X.flat[k], Y.flat[k], z.flat[k]
 
     ds2 = (X - sx) ** 2 + (Y - sy) ** 2 + (z - sz) ** 2
@@ -198,6 +207,9 @@ def locate_hand(
         # (a hand-rolled mean: np.mean on these small index sets costs more than the rest)
         from_cut2 = sum((c.take(candidates) - c.take(cuts).sum() / len(cuts)) ** 2 for c in (X.ravel(), Y.ravel(), z.ravel()))
         score = score / max(float(score.max()), 1.0) + (cfg.extremity_weight / cfg.region_radius_m) * np.sqrt(from_cut2)
+    if shoulder_m is not None and cfg.shoulder_weight > 0:
+        from_sh2 = sum((c.take(candidates) - float(s)) ** 2 for c, s in zip((X.ravel(), Y.ravel(), z.ravel()), shoulder_m))
+        score = score + (cfg.shoulder_weight / cfg.region_radius_m) * np.sqrt(from_sh2)
     a = int(candidates[np.argmax(score)])
     approx = np.array([X.flat[a], Y.flat[a], z.flat[a]], dtype=np.float32)
     xr, yr = X[region], Y[region]
@@ -209,6 +221,28 @@ def locate_hand(
         region=np.column_stack([xr, yr, zr]),
         boundary=np.column_stack([X[boundary], Y[boundary], z[boundary]]),
     )
+
+
+def _closest_on_surface(d2: np.ndarray, z: np.ndarray, valid: np.ndarray, tries: int = 8) -> int:
+    """The flat index of the smallest ``d2`` whose pixel has a 4-neighbour at about its depth:
+    part of a surface. A flying pixel at a silhouette (a depth somewhere between the hand and the
+    wall behind it) has none, and as the seed it would give a hand region of one point. The
+    tolerance grows with the stereo noise, about z^2. ``d2`` is changed (rejected pixels set to
+    inf); after ``tries`` rejections the next smallest is taken as it is."""
+    h, w = z.shape
+    for _ in range(tries):
+        k = int(np.argmin(d2))
+        if not np.isfinite(d2.flat[k]):
+            return k
+        v, u = divmod(k, w)
+        zk = float(z[v, u])
+        tol = 0.02 + 0.03 * zk * zk
+        for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            vv, uu = v + dv, u + du
+            if 0 <= vv < h and 0 <= uu < w and valid[vv, uu] and abs(float(z[vv, uu]) - zk) < tol:
+                return k
+        d2.flat[k] = np.inf
+    return int(np.argmin(d2))
 
 
 def _halve(bounds):

@@ -8,6 +8,7 @@ paper's OpenPose step, 0.3-0.4 s) on a worker thread while the tracker buffers f
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass
 
@@ -74,6 +75,10 @@ class Initializer:
         """Why a tracked position (camera frame, m) cannot be the hand, or "" if it can."""
         return ""
 
+    def arm_root(self, body=None) -> np.ndarray | None:
+        """The tracked hand's shoulder (camera frame, m) on a tracked body, or None."""
+        return None
+
     def begin(self, frame: Frame, body=None) -> InitJob:
         job = InitJob(frame)
         try:
@@ -126,7 +131,7 @@ class DepthInitializer(Initializer):
         hang_m: float = 0.68,
         axis_weight: float = 2.0,
         slack_m: float = 0.05,
-        better_by_m: float = 0.1,
+        better_by_m: float = 0.2,
         reach_slack_m: float = 0.25,
     ) -> None:
         if hand not in HANDS:
@@ -228,19 +233,26 @@ class DepthInitializer(Initializer):
     def reanchor(self, frame: Frame, body=None, current=None) -> np.ndarray | None:
         """Only a hand that sticks out of the torso on the tracked side: falling back to the other
         hand or to the nearest point would swap a drifting track for a wrong one. A person
-        standing still (the paper's setting, facing the robot) is searched as such first; on a
-        tracked body otherwise, only a hand that is clearly more the end of the arm than
-        ``current`` (camera frame, the tracked hand) counts, by ``better_by_m`` of the score."""
+        standing still (the paper's setting, facing the robot) is searched as such first, then on
+        the tracked body. On a tracked body only a hand that is clearly more the end of the arm
+        than ``current`` (camera frame, the tracked hand) counts, by ``better_by_m`` of the score."""
+        found = None
         try:
             if not _usable(body) or body.standing:
-                return self._tip(frame, strict=True)
+                found = self._tip(frame, strict=True)
+                if not _usable(body):
+                    return found
+                found = self.mount.to_robot(found)
         except InitError:
             if not _usable(body):
                 return None
-        try:
-            found = self.hand_on_body(body)
-        except InitError:
-            return None
+        if found is None:
+            try:
+                # a hand on the tracked side only: with the heading known to some 30 degrees, the
+                # other hand swinging forwards while walking looks like a hand reaching across
+                found = self.hand_on_body(body, across=current is None)
+            except InitError:
+                return None
         if current is not None:
             sides = ("right", "left") if self.hand == "any" else (self.hand,)
             p = self.mount.to_robot(current)[None]
@@ -250,34 +262,50 @@ class DepthInitializer(Initializer):
                 return None
         return self.mount.to_camera(found)
 
-    def hand_on_body(self, body) -> np.ndarray:
+    def hand_on_body(self, body, across: bool = True) -> np.ndarray:
         """The hand on a tracked body (robot frame, m): of the person's points within an arm's
         reach of the hand side's shoulder that are neither torso nor legs, the one farthest from
         that shoulder (the end of the arm), averaged over ``tip_radius_m``. Torso, hips and
         thighs are what lies within ``core_radius_m`` of the body's vertical axis (a horizontal
-        distance: the heading is only known to some 30 degrees)."""
+        distance: the heading is only known to some 30 degrees). A point with the body
+        continuing below it is a knee or a thigh in a stride, not a hand (``across``: see
+        :meth:`_arm_score`)."""
         pts = body.points[body.mask]
         best = None
         for side in ("right", "left") if self.hand == "any" else (self.hand,):
-            ok, score = self._arm_score(body, pts, side)
+            ok, score = self._arm_score(body, pts, side, across=across)
             if ok.sum() < 3:
                 continue
-            k = int(np.argmax(np.where(ok, score, -np.inf)))
-            if best is None or score[k] > best[0]:
-                best = (score[k], pts[ok], pts[k])
+            arm = pts[ok]
+            for i in np.argsort(-score[ok])[:TIP_CANDIDATES]:
+                hand = self._hand_at(pts, arm, arm[i], body.chest)
+                if hand is not None:
+                    if best is None or score[ok][i] > best[0]:
+                        best = (score[ok][i], hand)
+                    break
         if best is None:
             raise InitError(f"no {self.hand} hand in view: no arm reaches out of the tracked body")
-        _, arm, tip = best
-        return arm[np.sum((arm - tip) ** 2, axis=1) < self.tip_radius_m**2].mean(axis=0)
+        return best[1]
+
+    def _hand_at(self, pts: np.ndarray, arm: np.ndarray, tip: np.ndarray, body_axis: np.ndarray) -> np.ndarray | None:
+        """The hand at the end of an arm ``tip`` (robot frame): the mean of the arm's points
+        within ``tip_radius_m`` of it, or None where that is no hand: too few points (flying
+        pixels behind a silhouette join the blob sparsely, far from the body's axis) or the body
+        (``pts``) continuing below it like a leg."""
+        near = arm[np.sum((arm - tip) ** 2, axis=1) < self.tip_radius_m**2]
+        if len(near) < TIP_MIN_POINTS:
+            return None
+        hand = near.mean(axis=0)
+        return None if _on_leg(pts, hand, body_axis) else hand
 
     def _arm_score(self, body, pts: np.ndarray, side: str, slack_m: float = 0.0,
-                   reach_slack_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                   reach_slack_m: float = 0.0, across: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(where a hand on ``side`` may be, how much like the end of that arm) for robot-frame
         points: within reach of the shoulder, outside the body's core, not the other arm (on
         this side, or well in front: a hand reaching across the body); the score grows with the
         distance from the shoulder and, twice as fast, from the body's axis. ``slack_m`` widens
         every limit, ``reach_slack_m`` the reach (a tracked hand is judged more leniently than a
-        candidate is chosen)."""
+        candidate is chosen). Without ``across`` a hand reaching across the body does not count."""
         rel = pts - body.chest
         lateral = rel @ body.right * (1.0 if side == "right" else -1.0)
         ahead = rel[:, :2] @ body.heading
@@ -285,10 +313,18 @@ class DepthInitializer(Initializer):
         shoulder = body.right_shoulder if side == "right" else body.left_shoulder
         d = np.linalg.norm(pts - shoulder, axis=1)
         # reaching across the body: in front of the chest, not out at the other side
-        across = (ahead > 0.3 - slack_m) & (rel[:, 2] > -0.3 - slack_m) & (lateral > -0.25 - slack_m)
+        across = across & (ahead > 0.3 - slack_m) & (rel[:, 2] > -0.3 - slack_m) & (lateral > -0.25 - slack_m)
         ok = ((radius >= self.core_radius_m - slack_m) & ((lateral > -0.1 - slack_m) | across)
               & (d >= self.min_reach_m - slack_m) & (d <= self.arm_reach_m + reach_slack_m) & (pts[:, 2] >= shoulder[2] - self.hang_m - slack_m))
         return ok, d + self.axis_weight * radius
+
+    def arm_root(self, body=None) -> np.ndarray | None:
+        """The shoulder of a walking person only: a walker's hand hangs and swings beside the hip,
+        where mean shift slides up the forearm; a standing person's hand (the paper's setting) is
+        tracked as the paper does."""
+        if not _usable(body) or self.hand == "any" or body.standing:
+            return None
+        return self.mount.to_camera(body.right_shoulder if self.hand == "right" else body.left_shoulder)
 
     def implausible(self, position_cam: np.ndarray, body) -> str:
         """Why a tracked hand (camera frame) cannot be the hand of the tracked body ("" if it
@@ -387,6 +423,9 @@ class AsyncInitializer(Initializer):
     def implausible(self, position_cam: np.ndarray, body=None) -> str:
         return self.inner.implausible(position_cam, body)
 
+    def arm_root(self, body=None) -> np.ndarray | None:
+        return self.inner.arm_root(body)
+
     def begin(self, frame: Frame, body=None) -> InitJob:
         job = InitJob(frame)
 
@@ -400,6 +439,28 @@ class AsyncInitializer(Initializer):
 
         threading.Thread(target=work, name="otpviz-init", daemon=True).start()
         return job
+
+
+#: below a hand's centre, at most its fingers: body points within LEG_RADIUS_M horizontally and
+#: LEG_BELOW_M lower, and no nearer the body's axis, are a shin or a thigh continuing down from a
+#: knee (a thigh beside a hanging hand lies nearer the axis than the hand)
+LEG_RADIUS_M, LEG_BELOW_M, LEG_MIN_POINTS, LEG_INWARD_M = 0.06, (0.12, 0.3), 4, 0.03
+#: a hand's surface on the body grid: at least this many points within ``tip_radius_m`` (a far
+#: hand covers one or two grid cells; a flying pixel is alone)
+TIP_MIN_POINTS = 2
+#: the ends of an arm tried, best first, for one that is a hand
+TIP_CANDIDATES = 20
+
+
+def _on_leg(pts: np.ndarray, p: np.ndarray, axis: np.ndarray) -> bool:
+    """Whether the body (robot-frame points) continues below ``p`` like a leg; ``axis``: a point
+    on the body's vertical axis (the chest)."""
+    dz = p[2] - pts[:, 2]
+    r = np.hypot(pts[:, 0] - axis[0], pts[:, 1] - axis[1])
+    r_p = math.hypot(p[0] - axis[0], p[1] - axis[1])
+    near = ((dz > LEG_BELOW_M[0]) & (dz < LEG_BELOW_M[1]) & (r > r_p - LEG_INWARD_M)
+            & ((pts[:, 0] - p[0]) ** 2 + (pts[:, 1] - p[1]) ** 2 < LEG_RADIUS_M**2))
+    return int(near.sum()) >= LEG_MIN_POINTS
 
 
 def _usable(body) -> bool:

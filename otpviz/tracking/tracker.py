@@ -175,6 +175,8 @@ class HandTracker:
                 why = self.initializer.implausible(est.position, self._body)
             except TrackingFailure:
                 pass
+            if why:  # the seed itself lies on the thigh behind the hand: trust the end of the arm
+                est, why = replace(est, position=np.asarray(start_m, float)), ""
         if why:  # what the initializer found is not a hand at the end of an arm either
             return self._lost(frame, started, f"{failure}: {why}")
         self._was_lost = False
@@ -191,7 +193,8 @@ class HandTracker:
             # search where the hand should be now: at 2 m/s it moves 7 cm a frame, and the point
             # closest to where it was is then on the wrist
             guess = self._prev if self._velocity is None else self._prev + self._velocity * min(dt, 0.1)
-            est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, guess, self.config)
+            est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, guess, self.config,
+                              self.initializer.arm_root(self._body))
             jump = float(np.linalg.norm(est.position - self._prev))
             if jump > self.config.max_speed_mps * dt:
                 raise TrackingFailure(f"hand jumped {jump:.2f} m in {dt * 1000:.0f} ms ({jump / dt:.1f} m/s)")
