@@ -167,3 +167,22 @@ def test_a_re_anchor_never_takes_the_other_hand_swinging_forwards():
     init = DepthInitializer(MOUNT)
     assert init._arm_score(body, left_hand, "right")[0][0]
     assert not init._arm_score(body, left_hand, "right", across=False)[0][0]
+
+
+def test_a_re_anchor_on_a_standing_body_keeps_a_track_that_is_more_the_end_of_the_arm():
+    """The paper's setting: a standing person's hand is searched as an arm sticking out of the
+    torso. When that search returns a thigh while the track is on the reaching hand, the track
+    stays (a jump there ended the paper's prediction on the synthetic suite); a track drifted up
+    to the elbow is replaced."""
+    from otpviz.tracking.body import BodyEstimate
+
+    chest = np.array([0.0, 1.6, 1.25])
+    body = BodyEstimate(t=0.0, status=BodyStatus.TRACKED, chest=chest, standing=True, heading=np.array([0.0, -1.0]),
+                        right_shoulder=chest + [-0.17, 0.0, 0.16], left_shoulder=chest + [0.17, 0.0, 0.16],
+                        mask=np.ones((1, 1), bool), points=np.zeros((1, 1, 3)))
+    init = DepthInitializer(MOUNT)
+    thigh, hand, elbow = chest + [-0.24, -0.05, -0.55], chest + [-0.2, -0.55, -0.1], chest + [-0.22, -0.2, -0.12]
+    init._tip = lambda frame, strict: MOUNT.to_camera(thigh)
+    assert init.reanchor(None, body, MOUNT.to_camera(hand)) is None
+    np.testing.assert_allclose(MOUNT.to_robot(init.reanchor(None, body, MOUNT.to_camera(elbow))), thigh, atol=1e-9)
+    np.testing.assert_allclose(MOUNT.to_robot(init.reanchor(None, body)), thigh, atol=1e-9)
