@@ -1,5 +1,6 @@
 """Remake the README's screenshots the way tests/test_viewer.py renders them: export the bundled
-recording, open it in the headless native viewer, set the frame, save a screenshot.
+recording, open it in the headless native viewer, set the frame, save a screenshot; then the same
+for the eval dashboard of the dev motions (``eval --rrd``), when the dev set is beside the project.
 
     .venv/bin/python docs/screenshots.py
 """
@@ -17,6 +18,7 @@ import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+DEV = ROOT.parent / "shared/datasets/dynamic-handover/dev"
 FRAMES = {55: "frame 55: reaching, fine box red", 85: "frame 85: after the transfer, green"}
 
 
@@ -46,6 +48,13 @@ def main() -> None:
                 path = Path(tmp) / f"{frame}.png"
                 client.save_screenshot(str(path))
                 shots[frame] = cv2.imread(str(path))
+            if DEV.is_dir():
+                dash = Path(tmp) / "dashboard.rrd"
+                subprocess.run([sys.executable, "-m", "otpviz", "eval", str(DEV), "-c", "paper", "-c", "extended",
+                                "--rrd", str(dash)], check=True, env=env, stdout=subprocess.DEVNULL)
+                client.open(str(dash))
+                time.sleep(4)
+                client.save_screenshot(str(ROOT / "docs/dashboard.png"))
         finally:
             os.killpg(viewer.pid, signal.SIGKILL)
     cv2.imwrite(str(ROOT / "docs/viewer.png"), shots[85])

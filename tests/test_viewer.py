@@ -307,3 +307,50 @@ def test_eval_dashboard(tmp_path, otpviz):
     assert proc.returncode == 0, proc.stderr
     (doc,) = chunks_by_path(tmp_path / "r.rrd")["/tracking"]
     assert "error_median_m" in str(doc.to_record_batch().to_pylist()) and BUNDLED.stem in str(doc.to_record_batch().to_pylist())
+
+
+def _saturated(img) -> int:
+    """Pixels of a plotted colour: the viewer's background and text are grey."""
+    return int(((img.max(axis=-1) - img.min(axis=-1)) > 80).sum())
+
+
+def test_viewer_renders_the_dashboard_and_a_session_after_it(headless_viewer, tmp_path, otpviz):
+    """eval --rrd in the real viewer: error curves over the movement (top left) and bars against
+    lead time (top right) are drawn. A session's recording opened after it gets its own layout
+    back, state timeline included (the viewer keeps one blueprint per application)."""
+    from conftest import write_motions
+
+    out = tmp_path / "dash.rrd"
+    proc = otpviz("eval", write_motions(tmp_path / "m", 4, seed=3), "-c", "paper", "-c", "extended", "--rrd", out)
+    assert proc.returncode == 0, proc.stderr
+    headless_viewer.open(str(out))
+
+    def drawn(img):
+        h, w = img.shape[:2]
+        top = slice(int(0.07 * h), int(0.55 * h))
+        return _saturated(img[top, : w // 3]) > 300 and _saturated(img[top, 2 * w // 3 :]) > 5000
+
+    path = tmp_path / "dash.png"
+    wait_until(lambda: (headless_viewer.save_screenshot(str(path)), drawn(_read(path)))[1], 60, "the dashboard to draw",
+               every_s=0.5)
+    assert not _state_lanes_drawn(_read(path))
+    session = tmp_path / "session.rrd"
+    proc = otpviz("export", BUNDLED, "-o", session, "--to", "1.0")
+    assert proc.returncode == 0, proc.stderr
+    headless_viewer.open(str(session))
+    _screenshot(headless_viewer, 20, tmp_path / "session.png", _state_lanes_drawn)
+
+
+def _state_lanes_drawn(img) -> bool:
+    """The session layout's state timeline (left, under the 3D view): coloured lanes of the
+    predictor's phase, the tracker's and the body's state. The dashboard has grey table text
+    there."""
+    h, w = img.shape[:2]
+    return _saturated(img[int(0.49 * h) : int(0.62 * h), : int(0.55 * w)]) > 20000
+
+
+def _read(path):
+    import cv2
+
+    img = cv2.imread(str(path))
+    return np.zeros((10, 10, 3), int) if img is None else img[..., ::-1].astype(int)

@@ -21,11 +21,16 @@ from otpviz.evaluation.metrics import FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
 from otpviz.evaluation.runner import EvalResult
 
 
+DASHBOARD_APP = "otpviz-eval"
+
+
 def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
     """Write the dashboard of ``result`` to ``path`` (an .rrd with its blueprint), under a
     temporary name renamed when complete."""
     parts = {c: rr.escape_entity_path_part(c) for c in result.configs}
-    rec = rr.RecordingStream("otpviz", recording_id=f"otpviz-eval-{title}")
+    # its own application: the viewer keeps one blueprint per application, and a session's
+    # recording opened after a dashboard would otherwise show the dashboard's layout
+    rec = rr.RecordingStream(DASHBOARD_APP, recording_id=f"otpviz-eval-{title}")
     tmp = path.with_name(f".{path.name}.partial")
     rec.save(str(tmp), default_blueprint=dashboard_blueprint(list(parts.values()), result.tracking is not None))
     try:
