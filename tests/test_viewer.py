@@ -300,6 +300,27 @@ def test_eval_dashboard(tmp_path, otpviz):
     assert share[-1] == pytest.approx(bars["BarChart:values"][0]["buffer"][0])
     assert "/movement/error/extended/y_median" in chunks
     assert sum(c.num_rows for c in chunks["/motions/paper"] if not c.is_static) == 4
+    # every motion browsable on the motion timeline: its hand, the reference and where each
+    # configuration's prediction ended, which lies the motion's end error from the reference
+    data = json.loads(proc_json(otpviz, motions, tmp_path).read_text())
+    ends = {(m["name"], m["config"]): m["end_error"] for m in data["motions"]}
+
+    def by_motion(path, name):
+        out = {}
+        for c in chunks[path]:
+            if not c.is_static:
+                b = c.to_record_batch()
+                out.update(zip(b.column("motion").to_pylist(), b.column(name).to_pylist()))
+        return out
+
+    assert sorted(by_motion("/motion/hand", "LineStrips3D:strips")) == [0, 1, 2, 3]
+    refs = by_motion("/motion/reference", "Points3D:positions")
+    names = by_motion("/motions/paper", "name")
+    for cfg, part in (("paper", "paper"), ("extended", "extended")):
+        for k, end in by_motion(f"/motion/otp/{part}/end", "Points3D:positions").items():
+            error = np.abs(np.subtract(end[0], refs[k][0]))
+            np.testing.assert_allclose(error, ends[(_first(names[k]), cfg)], atol=1e-4)
+    assert "end error" in str([c.to_record_batch().column("TextDocument:text").to_pylist() for c in chunks["/motion/figures"]])
     proc = otpviz("eval", motions, "--rrd", tmp_path / "d.txt")
     assert proc.returncode == 2 and "--rrd" in proc.stderr
     # on recordings, the tracking figures come along
@@ -347,6 +368,17 @@ def _state_lanes_drawn(img) -> bool:
     there."""
     h, w = img.shape[:2]
     return _saturated(img[int(0.49 * h) : int(0.62 * h), : int(0.55 * w)]) > 20000
+
+
+def proc_json(otpviz, motions, tmp_path):
+    out = tmp_path / "dash.json"
+    proc = otpviz("eval", motions, "-c", "paper", "-c", "extended", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _first(v):
+    return v[0] if isinstance(v, list) else v
 
 
 def _read(path):

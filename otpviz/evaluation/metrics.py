@@ -67,6 +67,11 @@ class MotionScore:
     movement_error: np.ndarray | None = None
     #: inside the 10 / 15 cm box at each LEAD_CURVE_S before the transfer, (L, 2) bool
     lead_hits: np.ndarray | None = None
+    #: what the dashboard shows of the motion: the predictor's outputs, the hand it was fed
+    #: ((N, 3) m, NaN where the tracker lost it) and the reference OTP
+    trace: Trace | None = None
+    hand: np.ndarray | None = None
+    reference_otp: np.ndarray | None = None
 
     @property
     def in_coarse_axes(self) -> np.ndarray:
@@ -104,9 +109,11 @@ def in_force_index(t: np.ndarray, at: float) -> int | None:
 
 
 def score_motion(
-    name: str, config: str, trace: Trace, reference_otp: np.ndarray, transfer_time: float
+    name: str, config: str, trace: Trace, reference_otp: np.ndarray, transfer_time: float,
+    hand: np.ndarray | None = None,
 ) -> MotionScore:
-    """Apply the protocol to one trace against the reference OTP and transfer time T (s)."""
+    """Apply the protocol to one trace against the reference OTP and transfer time T (s);
+    ``hand`` (N, 3), the hand the predictor was fed, travels with the score for the dashboard."""
     err = np.abs(trace.integrated - reference_otp)  # NaN where no prediction
     has = np.isfinite(err).all(axis=1)
     boxes = FINE_BOXES_M
@@ -116,6 +123,7 @@ def score_motion(
             name=name, config=config, t0=None, end_time=None, end_error=None, max_error=None,
             convergence={b: None for b in boxes},
             lead={L: {b: False for b in boxes} for L in LEAD_TIMES_S},
+            trace=trace, hand=hand, reference_otp=np.asarray(reference_otp, float),
         )
     span = err[trace.first : trace.end + 1]
     at = [in_force_index(trace.t, trace.t0 + p / 100.0 * (transfer_time - trace.t0)) for p in MOVEMENT_PCT]
@@ -137,6 +145,7 @@ def score_motion(
         lead=lead,
         movement_error=movement_error,
         lead_hits=lead_hits,
+        trace=trace, hand=hand, reference_otp=np.asarray(reference_otp, float),
     )
 
 

@@ -32,6 +32,7 @@ class EvalSink:
     configs: list[str]
     transfer_time: float | None = None
     steps: dict[str, list[PredictionStep]] = field(default_factory=dict)
+    hand: list = field(default_factory=list)  # the tracked hand per frame, robot frame (m), NaN when lost
     errors_m: list[float] = field(default_factory=list)
     reach_errors_m: list[float] = field(default_factory=list)
     body_errors_m: list[float] = field(default_factory=list)
@@ -64,6 +65,7 @@ class EvalSink:
                     self.reach_errors_m.append(e)
         if sf.chest_truth is not None and obs.body_robot is not None:
             self.body_errors_m.append(float(np.linalg.norm(obs.body_robot - sf.chest_truth)))
+        self.hand.append(np.full(3, np.nan) if lost or obs.position_robot is None else obs.position_robot)
         for name in self.configs:
             self.steps.setdefault(name, []).append(sf.steps[name])
 
@@ -71,7 +73,8 @@ class EvalSink:
         pass
 
     def scores(self, name: str, reference_otp: np.ndarray, transfer_time: float):
-        return {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time)
+        hand = np.array(self.hand).reshape(-1, 3)
+        return {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time, hand)
                 for c in self.configs}
 
     def merge(self, other: EvalSink) -> None:
@@ -142,7 +145,8 @@ def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Non
         raise DataError(f"{path}: no depth frames to score")
     check_transfer_time(ann.transfer_time, *sink.span_s, ann.path)
     scores = sink.scores(path.stem, ann.reference_otp, ann.transfer_time)
-    sink.steps.clear()  # scored here: the traces need not travel back from a worker
+    sink.steps.clear()  # scored here: the steps need not travel back from a worker
+    sink.hand.clear()
     return scores, sink
 
 

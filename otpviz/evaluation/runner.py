@@ -60,7 +60,7 @@ def score_one(motion: Motion, configs: list) -> dict[str, MotionScore] | None:
         return None
     return {
         cfg.name: score_motion(motion.name, cfg.name, Trace.from_steps(predict_motion(motion, cfg)),
-                               motion.reference_otp, motion.transfer_time)
+                               motion.reference_otp, motion.transfer_time, motion.hand)
         for cfg in configs
     }
 

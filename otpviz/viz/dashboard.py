@@ -5,7 +5,9 @@ configuration side by side.
   and quartiles over motions of the error in force, and the share of motions inside the 10 / 15 cm
   box (the paper's convergence figures);
 - bar charts against lead time (0-1000 ms before the transfer): the share inside the boxes;
-- ``motion`` timeline: one row per motion and configuration with its figures (a table).
+- ``motion`` timeline: one row per motion and configuration with its figures (a table), and
+  the motion itself in 3D: the hand the predictors were fed, the reference OTP with the coarse
+  and fine boxes, each configuration's integrated OTP over the motion and where it ended.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from otpviz.evaluation.metrics import FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
+from otpviz.evaluation.metrics import COARSE_BOX_M, FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
 from otpviz.evaluation.runner import EvalResult
 
 
@@ -39,6 +41,7 @@ def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
             _movement(rec, part, scores)
             _lead(rec, part, scores)
             _table(rec, part, scores)
+        _browse(rec, parts, result)
         if result.tracking is not None:
             rec.log("tracking", rr.TextDocument(tracking_markdown(result.tracking), media_type=rr.MediaType.MARKDOWN),
                     static=True)
@@ -83,10 +86,55 @@ def _table(rec, part: str, scores) -> None:
         rec.set_time("motion", sequence=k)
         end = [np.nan] * 3 if s.end_error is None else [float(v) for v in s.end_error]
         rec.log(f"motions/{part}", rr.AnyValues(
-            motion=s.name, end_error_x_m=end[0], end_error_y_m=end[1], end_error_z_m=end[2], in_coarse=s.in_coarse,
+            name=s.name, end_error_x_m=end[0], end_error_y_m=end[1], end_error_z_m=end[2], in_coarse=s.in_coarse,
             end_10cm=s.end_inside(0.10), end_15cm=s.end_inside(0.15),
             convergence_15cm=np.nan if s.convergence[0.15] is None else s.convergence[0.15],
             lead_0_2_in_15cm=s.lead[0.2][0.15], lead_0_5_in_15cm=s.lead[0.5][0.15]))
+
+
+#: a colour per configuration in the motion view, in the order of the run's configurations
+CONFIG_COLORS = ((255, 255, 255), (255, 170, 0), (80, 200, 255), (255, 90, 200), (150, 255, 120), (200, 160, 255),
+                 (255, 230, 90), (120, 160, 255), (255, 120, 90))
+
+
+def _browse(rec, parts: dict[str, str], result: EvalResult) -> None:
+    """Each motion at its step of the ``motion`` timeline, in the robot frame (m)."""
+    first = result.scores[result.configs[0]] if result.configs else []
+    for k, s in enumerate(first):
+        rec.set_time("motion", sequence=k)
+        rec.log("motion/hand", rr.LineStrips3D(_strips(s.hand), colors=(200, 200, 200), radii=0.004))
+        if s.reference_otp is not None:
+            rec.log("motion/reference", rr.Points3D([s.reference_otp], colors=(255, 0, 255), radii=0.02, labels="reference OTP"))
+            for label, half, radius in (("coarse", COARSE_BOX_M / 2, 0.003), ("fine", np.full(3, FINE_BOXES_M[0] / 2), 0.005)):
+                rec.log(f"motion/box/{label}", rr.Boxes3D(centers=[s.reference_otp], half_sizes=[half], radii=radius,
+                                                          colors=(150, 150, 150)))
+        lines = [f"**{s.name}** (motion {k})", "", "| configuration | end error x / y / z (cm) | end in 10 / 15 cm | 0.2 s before in 15 cm |",
+                 "|---|---|---|---|"]
+        for j, (name, part) in enumerate(parts.items()):
+            m = result.scores[name][k]
+            color = CONFIG_COLORS[j % len(CONFIG_COLORS)]
+            trace = m.trace
+            rec.log(f"motion/otp/{part}/integrated", rr.LineStrips3D(_strips(None if trace is None else trace.integrated),
+                                                                    colors=color, radii=0.006))
+            end = None if trace is None or trace.end is None else trace.integrated[trace.end]
+            rec.log(f"motion/otp/{part}/end", rr.Points3D(np.zeros((0, 3)) if end is None else [end], colors=color, radii=0.02,
+                                                         labels=f"end ({name})"))
+            err = "-" if m.end_error is None else " / ".join(f"{100 * e:.1f}" for e in m.end_error)
+            lines.append(f"| {name} | {err} | {_yes(m.end_inside(0.10))} / {_yes(m.end_inside(0.15))} | {_yes(m.lead[0.2][0.15])} |")
+        rec.log("motion/figures", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
+
+
+def _strips(path: np.ndarray | None) -> list[np.ndarray]:
+    """A (N, 3) path as line strips, broken where it is NaN (no output, a lost hand)."""
+    if path is None or len(path) == 0:
+        return []
+    ok = np.isfinite(path).all(axis=1)
+    cuts = np.flatnonzero(np.diff(ok.astype(np.int8))) + 1
+    return [seg for seg, good in zip(np.split(path, cuts), np.split(ok, cuts)) if good[0] and len(seg) > 1]
+
+
+def _yes(flag: bool) -> str:
+    return "yes" if flag else "no"
 
 
 def tracking_markdown(tracking: dict) -> str:
@@ -120,7 +168,12 @@ def dashboard_blueprint(parts: list[str], tracking: bool = False) -> rrb.Bluepri
             rrb.Horizontal(
                 rrb.DataframeView(name="motions (one row per motion, every configuration)", origin="motions",
                                   query=rrb.archetypes.DataframeQuery(timeline="motion")),
-                *([rrb.TextDocumentView(name="tracking", origin="tracking")] if tracking else []),
+                rrb.Tabs(
+                    rrb.Spatial3DView(name="the motion (step the motion timeline)", origin="motion"),
+                    rrb.TextDocumentView(name="its figures", origin="motion/figures"),
+                    *([rrb.TextDocumentView(name="tracking", origin="tracking")] if tracking else []),
+                ),
+                column_shares=[3, 2],
             ),
             row_shares=[3, 2],
         ),
