@@ -55,16 +55,22 @@ def test_fast_and_reference_paths_agree(k):
     assert np.linalg.norm(ref.position - hand) < 0.01
 
 
+def forearm_scene(end):
+    """(shoulder, elbow, VGA depth units) of a torso with a capsule arm and no hand, ending at
+    ``end`` (camera frame, m)."""
+    shoulder = np.array([0.2, -0.05, 1.6])
+    elbow = 0.5 * (shoulder + end) + [0.05, 0.1, 0.05]
+    scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
+    scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035)
+    return shoulder, elbow, np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
+
+
 @pytest.mark.parametrize("k", range(len(POSES)))
 def test_tracking_walks_down_a_plain_forearm_to_its_end(k):
     """No hand sphere to find: a capsule forearm whose two parallel edges give the same boundary
     counts all along. From a seed 10 cm up the arm, the tracker must move to the arm's end."""
     end = POSES[k]
-    shoulder = np.array([0.2, -0.05, 1.6])
-    elbow = 0.5 * (shoulder + end) + [0.05, 0.1, 0.05]
-    scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
-    scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035)
-    depth = np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
+    shoulder, elbow, depth = forearm_scene(end)
     up_the_arm = (elbow - end) / np.linalg.norm(elbow - end)
     position = end + 0.10 * up_the_arm
     for _ in range(5):
@@ -443,11 +449,7 @@ def test_the_shoulder_pulls_the_estimate_towards_the_end_of_the_arm(k):
     sphere cuts it: x_approx is never nearer the shoulder for knowing it, and where the forearm's
     edges tie (the second pose) the shoulder decides for the end."""
     end = POSES[k]
-    shoulder = np.array([0.2, -0.05, 1.6])
-    elbow = 0.5 * (shoulder + end) + [0.05, 0.1, 0.05]
-    scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
-    scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035)
-    depth = np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
+    shoulder, elbow, depth = forearm_scene(end)
     cfg = TrackerConfig(extremity_weight=0.0)
     start = end + 0.10 * (elbow - end) / np.linalg.norm(elbow - end)
     blind = locate_hand(depth, DEPTH_SCALE, VGA, start, cfg)

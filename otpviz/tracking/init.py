@@ -254,7 +254,7 @@ class DepthInitializer(Initializer):
             except InitError:
                 return None
         if current is not None:
-            sides = ("right", "left") if self.hand == "any" else (self.hand,)
+            sides = self._sides()
             p = self.mount.to_robot(current)[None]
             now = max(float(np.where(ok, sc, -np.inf)[0]) for ok, sc in (self._arm_score(body, p, s) for s in sides))
             new = max(float(self._arm_score(body, found[None], s)[1][0]) for s in sides)
@@ -272,7 +272,7 @@ class DepthInitializer(Initializer):
         :meth:`_arm_score`)."""
         pts = body.points[body.mask]
         best = None
-        for side in ("right", "left") if self.hand == "any" else (self.hand,):
+        for side in self._sides():
             ok, score = self._arm_score(body, pts, side, across=across)
             if ok.sum() < 3:
                 continue
@@ -297,6 +297,10 @@ class DepthInitializer(Initializer):
             return None
         hand = near.mean(axis=0)
         return None if _on_leg(pts, hand, body_axis) else hand
+
+    def _sides(self) -> tuple[str, ...]:
+        """The sides a hand is sought on: ``hand``, or both for "any"."""
+        return ("right", "left") if self.hand == "any" else (self.hand,)
 
     def _arm_score(self, body, pts: np.ndarray, side: str, slack_m: float = 0.0,
                    reach_slack_m: float = 0.0, across: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -333,7 +337,7 @@ class DepthInitializer(Initializer):
         if not _usable(body):
             return ""
         p = self.mount.to_robot(position_cam)[None]
-        sides = ("right", "left") if self.hand == "any" else (self.hand,)
+        sides = self._sides()
         if any(self._arm_score(body, p, side, self.slack_m, self.reach_slack_m)[0][0] for side in sides):
             return ""
         return f"the tracked point cannot be the {self.hand} hand of the tracked body"

@@ -19,8 +19,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from otpviz.evaluation.metrics import COARSE_BOX_M, FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
+from otpviz.evaluation.metrics import FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
 from otpviz.evaluation.runner import EvalResult
+from otpviz.viz.rerun_sink import BOXES
 
 
 DASHBOARD_APP = "otpviz-eval"
@@ -105,9 +106,9 @@ def _browse(rec, parts: dict[str, str], result: EvalResult) -> None:
         rec.log("motion/hand", rr.LineStrips3D(_strips(s.hand), colors=(200, 200, 200), radii=0.004))
         if s.reference_otp is not None:
             rec.log("motion/reference", rr.Points3D([s.reference_otp], colors=(255, 0, 255), radii=0.02, labels="reference OTP"))
-            for label, half, radius in (("coarse", COARSE_BOX_M / 2, 0.003), ("fine", np.full(3, FINE_BOXES_M[0] / 2), 0.005)):
-                rec.log(f"motion/box/{label}", rr.Boxes3D(centers=[s.reference_otp], half_sizes=[half], radii=radius,
-                                                          colors=(150, 150, 150)))
+            for label, half in BOXES:
+                rec.log(f"motion/box/{label}", rr.Boxes3D(centers=[s.reference_otp], half_sizes=[half],
+                                                          radii=0.003 if label == "coarse" else 0.005, colors=(150, 150, 150)))
         lines = [f"**{s.name}** (motion {k})", "", "| configuration | end error x / y / z (cm) | end in 10 / 15 cm | 0.2 s before in 15 cm |",
                  "|---|---|---|---|"]
         for j, (name, part) in enumerate(parts.items()):
