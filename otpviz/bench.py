@@ -137,7 +137,7 @@ def pipeline_figures(repeats: int = 3) -> dict[str, float]:
 
 def scale_figures(motions: list[Motion], workdir: Path) -> dict[str, float]:
     """Speed-up of the Dask fan-out, 2 local workers against 1, as a whole (cluster start-up
-    included): eval of the motions with every configuration, and a 4-recording synth suite."""
+    included): eval of the motions with every configuration, and the paper's synth suite (19 recordings)."""
     from otpviz.evaluation.parallel import render_all
     from otpviz.geometry import Intrinsics
     from otpviz.sources.synthetic import plan_renders
@@ -151,7 +151,7 @@ def scale_figures(motions: list[Motion], workdir: Path) -> dict[str, float]:
         seconds[workers] = time.perf_counter() - t0
     out["scale_eval_2_workers"] = seconds[1] / seconds[2]
     for workers in (1, 2):
-        jobs = plan_renders(workdir / f"suite{workers}", 30.0, 0, suite="paper", count=4)
+        jobs = plan_renders(workdir / f"suite{workers}", 30.0, 0, suite="paper")
         (workdir / f"suite{workers}").mkdir()
         t0 = time.perf_counter()
         render_all(jobs, Intrinsics.d435_depth(424, 240), 30.0, 0, workers=workers)
@@ -262,7 +262,7 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
             echo(f"  playback {res}: {out[f'playback_fps_{res}']:.0f} frames/s, {out[f'recording_mb_per_s_{res}']:.1f} MB per second recorded")
         out.update(scale_figures(motions, Path(tmp)))
         echo(f"Dask fan-out, 2 local workers against 1 (start-up included): eval {out['scale_eval_2_workers']:.2f}x, "
-             f"synth of 4 recordings {out['scale_synth_2_workers']:.2f}x   (targets >= 1.5x, >= 1.7x)")
+             f"synth --suite paper {out['scale_synth_2_workers']:.2f}x   (targets >= 1.5x, >= 1.7x)")
         if BUNDLED_RECORDING.exists():
             out.update(export_figures(BUNDLED_RECORDING, Path(tmp)))
             echo(f"  export of the bundled recording (paper config): {out['export_x_realtime']:.1f}x real time, "

@@ -244,7 +244,7 @@ def synth_cmd(
     fps: RateOpt = 30,
     seed: Annotated[int, typer.Option(metavar="S", help="Random seed, 0..2^32-1: same seed, same recording.")] = 0,
     workers: Annotated[Optional[int], typer.Option(
-        metavar="N", help="Local worker processes for a suite. Default 1: open3d's ray casting already uses every core.")] = None,
+        metavar="N", help="Local worker processes for a suite. Default: every core from 4 recordings on, else this process alone.")] = None,
     scheduler: SchedulerOpt = None,
     force: ForceOpt = False,
     list_scenarios: Annotated[bool, typer.Option("--list-scenarios", help="List the scenarios and exit.")] = False,
@@ -287,7 +287,7 @@ def synth_cmd(
         typer.echo(f"wrote {path} ({len(m.t)} frames, {path.stat().st_size / 1e6:.1f} MB) and {path.with_suffix('.json').name}")
         return
     with typer.progressbar(length=len(jobs), label=f"{plural(len(jobs), 'recording')}", file=sys.stderr) as bar:
-        frames, failures = render_all(jobs, intr, fps, seed, workers or 1, scheduler, on_done=lambda _: bar.update(1))
+        frames, failures = render_all(jobs, intr, fps, seed, workers, scheduler, on_done=lambda _: bar.update(1))
     typer.echo(f"wrote {plural(len(jobs) - len(failures), 'recording')} ({frames} frames) to {out}")
     report_failures(failures)
     if failures:

@@ -133,3 +133,18 @@ def test_recordings_of_the_same_name_in_two_folders_both_count(otpviz, tmp_path)
     assert proc.returncode == 0, proc.stderr
     data = json.loads((tmp_path / "out.json").read_text())
     assert data["n_motions"] == 2 and data["tracking"]["frames"] == 2 * json.loads(BUNDLED.with_suffix(".json").read_text())["n_frames"]
+
+
+def _malloc_trim_threshold(_) -> str | None:
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
+def test_local_workers_keep_glibcs_dynamic_mmap_threshold():
+    # Dask's default MALLOC_TRIM_THRESHOLD_ made every image-sized array a fresh mmap: renders
+    # ran 1.4x slower in a worker than in the main process
+    from otpviz.evaluation.parallel import fan_out
+
+    if "MALLOC_TRIM_THRESHOLD_" in os.environ:
+        pytest.skip("MALLOC_TRIM_THRESHOLD_ is set in this shell, so every process inherits it")
+    seen, failures = fan_out(_malloc_trim_threshold, [0, 1], ["a", "b"], workers=2)
+    assert failures == [] and seen == [None, None]

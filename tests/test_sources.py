@@ -49,6 +49,38 @@ def test_db3_round_trip_is_exact(tmp_path):
     np.testing.assert_allclose(got.coeffs, intr.coeffs, atol=1e-7)
 
 
+#: a D435's native color stream: its own intrinsics, 15 mm beside the depth camera, turned 1 degree
+COLOR_INTR = Intrinsics(320, 180, 228.0, 229.0, 161.5, 90.2)
+DEPTH_TO_COLOR = np.eye(4)
+DEPTH_TO_COLOR[:3, :3] = [[np.cos(0.01745), 0.0, np.sin(0.01745)], [0.0, 1.0, 0.0], [-np.sin(0.01745), 0.0, np.cos(0.01745)]]
+DEPTH_TO_COLOR[:3, 3] = [0.0148, 0.0002, 0.0004]
+
+
+def write_unaligned(path, n=6, seed=0):
+    rng = np.random.default_rng(seed)
+    colors = [rng.integers(0, 255, (COLOR_INTR.height, COLOR_INTR.width, 3), dtype=np.uint8) for _ in range(n)]
+    with RecordingWriter(path, SMALL, 30, color_intrinsics=COLOR_INTR, depth_to_color=DEPTH_TO_COLOR) as w:
+        for k in range(n):
+            w.write(rng.integers(0, 6000, (SMALL.height, SMALL.width), dtype=np.uint16), k / 30, k, colors[k])
+    return colors
+
+
+def test_unaligned_color_keeps_its_intrinsics_and_extrinsics(tmp_path):
+    path = tmp_path / "native.db3"
+    colors = write_unaligned(path)
+    with RecordingSource(path) as src:
+        frames = list(src)
+    assert len(frames) == len(colors)
+    for f, c in zip(frames, colors):
+        np.testing.assert_array_equal(f.color, c)
+        assert (f.color_intrinsics.width, f.color_intrinsics.height) == (320, 180)
+        np.testing.assert_allclose([f.color_intrinsics.fx, f.color_intrinsics.ppy], [228.0, 90.2], rtol=1e-6)
+        np.testing.assert_allclose(f.depth_to_color, DEPTH_TO_COLOR, atol=1e-6)
+    with RecordingWriter(tmp_path / "bad.db3", SMALL, 30, color_intrinsics=COLOR_INTR) as w:
+        with pytest.raises(ValueError, match="320x180"):
+            w.write(np.zeros((240, 424), np.uint16), 0.0, 0, np.zeros((240, 424, 3), np.uint8))
+
+
 def test_legacy_ros1_bag_plays_back(tmp_path):
     from rosbag1_writer import write_realsense_bag
 
@@ -169,6 +201,33 @@ def test_renderer_matches_the_pinhole_model():
     hits_wall = (height > 0.05) & (height < 2.9)
     np.testing.assert_allclose(depth[hits_wall], expected[hits_wall], rtol=1e-4)
     assert color.shape == (240, 424, 3) and color.dtype == np.uint8
+
+
+def _one_cast(r: Renderer, mesh: MeshBuilder, room: MeshBuilder) -> np.ndarray:
+    """Camera z of the nearest hit of every pixel's ray against body and room at once (0: none)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    for v, t, _ in (mesh.arrays(), room.arrays()):
+        scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))
+    z = scene.cast_rays(o3d.core.Tensor(r._rays))["t_hit"].numpy().astype(float)
+    return np.where(np.isfinite(z), z, 0.0)
+
+
+def test_the_body_window_loses_no_pixel_of_the_body():
+    # the renderer casts the room once and the body only inside its projected bounding box
+    m = scenario_motion("standing", 30.0, seed=2)
+    r = Renderer(SMALL, m.mount, wall_y_m=7.0)
+    room = MeshBuilder()
+    room.box((0.0, 2.5, -0.05), (12.0, 14.0, 0.1), r.FLOOR)
+    room.box((0.0, 7.05, 1.5), (12.0, 0.1, 3.0), r.WALL)
+    far, near = m.joints[0], m.joints[-1]
+    beside = near + np.array([0.7, 0.0, 0.0])  # cut by the image's right edge
+    behind = near - np.array([0.0, near[B.CHEST, 1] - m.mount.position_m[1] + 0.1, 0.0])  # partly behind the lens
+    for joints in (far, near, beside, behind):
+        mesh = body_mesh(joints)
+        depth, _ = r.render(mesh)
+        np.testing.assert_array_equal(depth, _one_cast(r, mesh, room))
 
 
 def _empty_body():

@@ -67,7 +67,7 @@ def test_rrd_holds_every_entity_and_a_row_per_frame(export_rrd):
     n = n_frames()
     chunks = chunks_by_path(export_rrd)
     expected = [
-        "/world/camera", "/world/camera/depth", "/world/camera/color", "/world/hand/region", "/world/hand/boundary",
+        "/world/camera", "/world/camera/depth", "/world/color_camera", "/world/color_camera/color", "/world/hand/region", "/world/hand/boundary",
         "/world/hand/seed", "/world/hand/approx", "/world/hand/position", "/world/hand/trail", "/world/otp/reference",
         "/events", "/plots/speed", "/plots/delay_ms", "/session/info",
     ]
@@ -76,7 +76,7 @@ def test_rrd_holds_every_entity_and_a_row_per_frame(export_rrd):
         expected += [f"/plots/error/{cfg}/{a}" for a in "xyz"] + [f"/plots/weight/{cfg}"]
     missing = [p for p in expected if p not in chunks]
     assert not missing, missing
-    for p in ("/world/camera/depth", "/world/camera/color", "/plots/delay_ms", f"/world/otp/{PAPER}/box/fine"):
+    for p in ("/world/camera/depth", "/world/color_camera/color", "/plots/delay_ms", f"/world/otp/{PAPER}/box/fine"):
         assert rows(chunks[p]) == n, p
     timelines = set().union(*(c.timeline_names for c in chunks[f"/world/otp/{PAPER}/box/fine"]))
     assert {"frame", "sensor_time", "reach"} <= timelines
@@ -386,3 +386,47 @@ def _read(path):
 
     img = cv2.imread(str(path))
     return np.zeros((10, 10, 3), int) if img is None else img[..., ::-1].astype(int)
+
+
+ORANGE = np.array([250, 120, 0])
+
+
+def test_unaligned_color_gets_its_own_camera(headless_viewer, tmp_path, otpviz):
+    """A D435's native color stream (its own intrinsics, 15 mm beside the depth camera): the
+    .rrd places a color camera with that pinhole at the recording's extrinsics, and the viewer's
+    color view draws the image."""
+    from test_sources import COLOR_INTR, DEPTH_TO_COLOR, SMALL
+
+    from otpviz.geometry import CameraMount
+    from otpviz.sources.realsense import RecordingWriter
+
+    rec = tmp_path / "native.db3"
+    rng = np.random.default_rng(0)
+    with RecordingWriter(rec, SMALL, 30, color_intrinsics=COLOR_INTR, depth_to_color=DEPTH_TO_COLOR) as w:
+        for k in range(6):
+            depth = rng.integers(500, 3000, (SMALL.height, SMALL.width), dtype=np.uint16)
+            w.write(depth, k / 30, k, np.broadcast_to(ORANGE.astype(np.uint8), (COLOR_INTR.height, COLOR_INTR.width, 3)))
+    out = tmp_path / "native.rrd"
+    proc = otpviz("export", rec, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    static = {}
+    for c in chunks_by_path(out)["/world/color_camera"]:
+        b = c.to_record_batch()
+        static.update({n: _first(b.column(n).to_pylist()[0]) for n in b.schema.names if ":" in n})
+    assert static["Pinhole:resolution"] == [320.0, 180.0]
+    np.testing.assert_allclose(np.reshape(static["Pinhole:image_from_camera"], (3, 3)).T,
+                               [[228.0, 0, 161.5], [0, 229.0, 90.2], [0, 0, 1]], rtol=1e-6)
+    # robot from color = robot from depth (the default mount) times depth from color
+    mount = CameraMount()
+    r = mount.rotation @ DEPTH_TO_COLOR[:3, :3].T
+    np.testing.assert_allclose(np.reshape(static["Transform3D:mat3x3"], (3, 3)).T, r, atol=1e-6)
+    np.testing.assert_allclose(static["Transform3D:translation"], mount.position_m - r @ DEPTH_TO_COLOR[:3, 3], atol=1e-6)
+    assert rows(chunks_by_path(out)["/world/color_camera/color"]) == 6
+
+    headless_viewer.open(str(out))
+
+    def color_view_drawn(img):  # top right: the color view beside the depth view
+        h, w = img.shape[:2]
+        return _count(img[: h // 2, int(0.8 * w):], ORANGE) > 2000
+
+    _screenshot(headless_viewer, 3, tmp_path / "native.png", color_view_drawn)

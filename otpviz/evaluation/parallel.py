@@ -58,13 +58,18 @@ def fan_out(
     processes (1: in this process, no cluster)."""
     if scheduler is None and (workers <= 1 or len(items) <= 1):
         return _serial(fn, items, names, on_done)
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler is not None:
         with connect(scheduler) as client:
             return _on(client, fn, items, names, on_done)
-    with LocalCluster(n_workers=min(workers, len(items)), threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
+    # Dask's workers get MALLOC_TRIM_THRESHOLD_=65536 by default, which turns off glibc's dynamic
+    # mmap threshold: every image-sized array is then mmapped and page-faulted afresh, and a
+    # render ran 1.4x slower in a worker than in this process.
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), \
+            LocalCluster(n_workers=min(workers, len(items)), threads_per_worker=1, processes=True, host="127.0.0.1",
+                         dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
         return _on(client, fn, items, names, on_done)
 
 
@@ -113,12 +118,23 @@ def _on(client, fn, items, names, on_done):
     return results, [failures[k] for k in sorted(failures)]
 
 
-def render_all(jobs: list, intr, fps: float, seed: int, workers: int = 1, scheduler: str | None = None,
+#: below this many renders a local cluster's start-up (about 1.5 s with open3d's import) costs
+#: more than the second core saves
+MIN_RENDERS_FOR_CLUSTER = 4
+
+
+def render_all(jobs: list, intr, fps: float, seed: int, workers: int | None = None, scheduler: str | None = None,
                on_done: Callable[[int], None] | None = None) -> tuple[int, list[Failure]]:
     """Render the ``(out, motion maker)`` jobs of :func:`otpviz.sources.synthetic.plan_renders`,
-    one task each; (frames written, failures)."""
+    one task each; (frames written, failures). ``workers`` None: every core from
+    MIN_RENDERS_FOR_CLUSTER renders on, else this process (whose ray casting uses every core)."""
     from otpviz.sources.synthetic import render_job
 
-    done, failures = fan_out(functools.partial(render_job, intr=intr, fps=fps, seed=seed), jobs,
+    if workers is None:
+        workers = default_workers() if len(jobs) >= MIN_RENDERS_FOR_CLUSTER else 1
+
+    spread = scheduler is not None or (workers > 1 and len(jobs) > 1)
+    task = functools.partial(render_job, intr=intr, fps=fps, seed=seed, threads=1 if spread else 0)
+    done, failures = fan_out(task, jobs,
                              [p.name for p, _ in jobs], workers, scheduler, on_done)
     return sum(d for d in done if d is not None), failures

@@ -345,34 +345,41 @@ class RecordingWriter:
     """Write frames into a genuine .db3 through ``rs.software_device`` and ``rs.recorder``
     (lossless; the file is complete when the writer is closed)."""
 
-    def __init__(self, path: Path, intrinsics: Intrinsics, fps: int, depth_scale: float = 0.001, color: bool = True):
+    def __init__(self, path: Path, intrinsics: Intrinsics, fps: int, depth_scale: float = 0.001, color: bool = True,
+                 color_intrinsics: Intrinsics | None = None, depth_to_color: np.ndarray | None = None):
+        """``color_intrinsics`` and ``depth_to_color`` (4x4, depth camera frame to color camera
+        frame, m) describe a color stream that is not aligned to depth, as a D435's own
+        recorder writes it; by default color is aligned (the depth intrinsics, no offset)."""
         self.path = Path(path)
         self.intrinsics, self.fps, self.depth_scale, self.with_color = intrinsics, fps, depth_scale, color
+        self.color_intrinsics = color_intrinsics or intrinsics
+        self.depth_to_color = np.eye(4) if depth_to_color is None else np.asarray(depth_to_color, float)
 
     def __enter__(self) -> RecordingWriter:
         rs = _rs()
         if self.path.suffix != ".db3":
             raise SourceError(f"{self.path}: librealsense 2.59 writes .db3 recordings only")
         intr = self.intrinsics
-        ri = intr.to_rs()
         self._device = rs.software_device()
         self._device.register_info(rs.camera_info.name, "otpviz synthetic D435")
         self._streams = []
 
-        def add(name, stream, fmt, bpp, uid):
+        def add(name, stream, fmt, bpp, uid, intr):
             sensor = self._device.add_sensor(name)
             vs = rs.video_stream()
             vs.type, vs.index, vs.uid = stream, 0, uid
-            vs.width, vs.height, vs.fps, vs.bpp, vs.fmt, vs.intrinsics = intr.width, intr.height, self.fps, bpp, fmt, ri
+            vs.width, vs.height, vs.fps, vs.bpp, vs.fmt, vs.intrinsics = intr.width, intr.height, self.fps, bpp, fmt, intr.to_rs()
             profile = sensor.add_video_stream(vs)
             return sensor, profile
 
-        self._depth = add("Stereo Module", rs.stream.depth, rs.format.z16, 2, 0)
+        self._depth = add("Stereo Module", rs.stream.depth, rs.format.z16, 2, 0, intr)
         self._depth[0].add_read_only_option(rs.option.depth_units, self.depth_scale)
         if self.with_color:
-            self._color = add("RGB Camera", rs.stream.color, rs.format.rgb8, 3, 1)
+            self._color = add("RGB Camera", rs.stream.color, rs.format.rgb8, 3, 1, self.color_intrinsics)
             ext = rs.extrinsics()
-            ext.rotation, ext.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
+            # librealsense stores the rotation column-major
+            ext.rotation = [float(c) for c in self.depth_to_color[:3, :3].T.ravel()]
+            ext.translation = [float(c) for c in self.depth_to_color[:3, 3]]
             self._depth[1].register_extrinsics_to(self._color[1], ext)
         self._recorder = rs.recorder(str(self.path), self._device)
         self._queue = rs.frame_queue(4)
@@ -383,15 +390,17 @@ class RecordingWriter:
 
     def write(self, depth: np.ndarray, timestamp_s: float, frame_number: int, color: np.ndarray | None = None) -> None:
         rs = _rs()
-        w = self.intrinsics.width
         items = [(self._depth, np.ascontiguousarray(depth, dtype=np.uint16), 2)]
         if self.with_color:
             if color is None:
                 raise ValueError("this recording has a color stream: pass color")
+            ci = self.color_intrinsics
+            if color.shape != (ci.height, ci.width, 3):
+                raise ValueError(f"color is {color.shape}, the color stream is {ci.width}x{ci.height} RGB")
             items.append((self._color, np.ascontiguousarray(color, dtype=np.uint8), 3))
         for (sensor, profile), pixels, bpp in items:
             f = rs.software_video_frame()
-            f.pixels, f.stride, f.bpp = pixels, w * bpp, bpp
+            f.pixels, f.stride, f.bpp = pixels, pixels.shape[1] * bpp, bpp
             f.timestamp = timestamp_s * 1000.0
             f.domain = rs.timestamp_domain.hardware_clock
             f.frame_number = int(frame_number)

@@ -44,8 +44,9 @@ class NoiseModel:
         valid = z > 0
         z[valid] += rng.normal(0.0, 1.0, int(valid.sum())) * self.sigma_m(z[valid], f_px)
         pad = np.pad(z_m, 1, mode="edge")
-        neighbours = np.stack([pad[1:-1, :-2], pad[1:-1, 2:], pad[:-2, 1:-1], pad[2:, 1:-1]])
-        lo, hi = neighbours.min(axis=0), neighbours.max(axis=0)
+        sides = (pad[1:-1, :-2], pad[1:-1, 2:], pad[:-2, 1:-1], pad[2:, 1:-1])
+        lo = np.minimum(np.minimum(sides[0], sides[1]), np.minimum(sides[2], sides[3]))
+        hi = np.maximum(np.maximum(sides[0], sides[1]), np.maximum(sides[2], sides[3]))
         edge = valid & ((hi - lo) > self.edge_jump_m)
         roll = rng.random(z.shape)
         holes = edge & (roll < self.edge_hole_prob)
@@ -186,51 +187,81 @@ class Renderer:
     FLOOR, WALL, TABLE = 5, 6, 7
     STATIC_COLORS = {5: (120, 120, 115), 6: (200, 190, 170), 7: (140, 100, 60)}
 
-    def __init__(self, intr: Intrinsics, mount: CameraMount, wall_y_m: float = 7.0, table_xy_m=None) -> None:
+    def __init__(self, intr: Intrinsics, mount: CameraMount, wall_y_m: float = 7.0, table_xy_m=None,
+                 threads: int = 0) -> None:
+        """``threads``: the ray caster's threads (0: every core). One per task when a batch runs
+        on several workers: on a 2-core machine two workers of two threads each ran slower than one."""
         import open3d as o3d
 
         self.o3d = o3d
+        self.threads = threads
         self.intr, self.mount = intr, mount
         rays = ray_table(intr).astype(np.float64)
         cam_dirs = np.concatenate([rays, np.ones(rays.shape[:2] + (1,))], axis=-1)
         dirs = cam_dirs @ mount.rotation.T  # robot frame; camera-z component stays 1
         origins = np.broadcast_to(np.asarray(mount.position_m, float), dirs.shape)
-        self._rays = o3d.core.Tensor(np.concatenate([origins, dirs], axis=-1).astype(np.float32))
+        self._rays = np.ascontiguousarray(np.concatenate([origins, dirs], axis=-1).astype(np.float32))
         self._unit_dirs = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True)
         room = MeshBuilder()
         room.box((0.0, 2.5, -0.05), (12.0, 14.0, 0.1), self.FLOOR)
         room.box((0.0, wall_y_m + 0.05, 1.5), (12.0, 0.1, 3.0), self.WALL)
         if table_xy_m is not None:
             room.box((table_xy_m[0], table_xy_m[1], 0.37), (0.6, 0.5, 0.74), self.TABLE)
-        self._room = room.arrays()
+        self._palette = np.zeros((256, 3))
+        self._palette[: len(B.PART_COLORS)] = B.PART_COLORS
+        for k, c in self.STATIC_COLORS.items():
+            self._palette[k] = c
+        # The room does not move: cast it once, and each frame only the rays that can meet the body.
+        z, labels, normals = self._cast(room.arrays(), self._rays)
+        self._room_color = self._shade(labels, normals, self._unit_dirs)
+        self._room_depth = np.where(np.isfinite(z), z, 0.0)
+
+    def _cast(self, mesh: tuple[np.ndarray, np.ndarray, np.ndarray], rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For ``mesh`` (vertices, triangles, part per triangle): (camera z (m), inf where nothing
+        is hit; part label, 255 where nothing; normal) per ray."""
+        o3d = self.o3d
+        v, t, part = mesh
+        scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
+        scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))
+        hit = scene.cast_rays(o3d.core.Tensor(rays), nthreads=self.threads)
+        z = hit["t_hit"].numpy().astype(np.float64)
+        ok = np.isfinite(z)
+        labels = np.full(z.shape, 255, dtype=np.uint8)
+        labels[ok] = part[hit["primitive_ids"].numpy()[ok]]
+        return z, labels, hit["primitive_normals"].numpy()
+
+    def _body_window(self, vertices_m: np.ndarray) -> tuple[slice, slice]:
+        """The pixel rows and columns that can see ``vertices_m`` (robot frame): their projected
+        bounding box with a pixel to spare, or the whole image when the pinhole cannot say."""
+        whole = slice(0, self.intr.height), slice(0, self.intr.width)
+        cam = (vertices_m - np.asarray(self.mount.position_m)) @ self.mount.rotation
+        if self.intr.distorted or cam[:, 2].min() < 0.05:
+            return whole
+        u = self.intr.fx * cam[:, 0] / cam[:, 2] + self.intr.ppx
+        v = self.intr.fy * cam[:, 1] / cam[:, 2] + self.intr.ppy
+        u0, u1 = max(int(np.floor(u.min())) - 1, 0), min(int(np.ceil(u.max())) + 2, self.intr.width)
+        v0, v1 = max(int(np.floor(v.min())) - 1, 0), min(int(np.ceil(v.max())) + 2, self.intr.height)
+        return slice(v0, max(v1, v0)), slice(u0, max(u1, u0))
+
+    def _shade(self, labels: np.ndarray, normals: np.ndarray, unit_dirs: np.ndarray) -> np.ndarray:
+        """uint8 colour of each hit: its part's colour, darker as the surface turns from the ray."""
+        shade = 0.35 + 0.65 * np.abs(np.sum(normals * unit_dirs, axis=-1))
+        color = np.clip(self._palette[labels] * shade[..., None], 0, 255).astype(np.uint8)
+        color[labels == 255] = 0
+        return color
 
     def render(self, mesh: MeshBuilder) -> tuple[np.ndarray, np.ndarray]:
-        """(clean depth (H, W) m, color (H, W, 3) uint8) of one frame."""
-        o3d = self.o3d
-        scene = o3d.t.geometry.RaycastingScene()
-        v, t, part = mesh.arrays()
-        scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))
-        rv, rt, rpart = self._room
-        scene.add_triangles(o3d.core.Tensor(rv), o3d.core.Tensor(rt))
-        hit = scene.cast_rays(self._rays)
-        depth = hit["t_hit"].numpy().astype(np.float64)
-        geom = hit["geometry_ids"].numpy()
-        prim = hit["primitive_ids"].numpy()
-        normals = hit["primitive_normals"].numpy()
-        ok = np.isfinite(depth)
-        labels = np.full(depth.shape, 255, dtype=np.uint8)
-        body = ok & (geom == 0)
-        room = ok & (geom == 1)
-        labels[body] = part[prim[body]]
-        labels[room] = rpart[prim[room]]
-        palette = np.zeros((256, 3))
-        palette[: len(B.PART_COLORS)] = B.PART_COLORS
-        for k, c in self.STATIC_COLORS.items():
-            palette[k] = c
-        shade = 0.35 + 0.65 * np.abs(np.sum(normals * self._unit_dirs, axis=-1))
-        color = np.clip(palette[labels] * shade[..., None], 0, 255).astype(np.uint8)
-        color[~ok] = 0
-        depth[~ok] = 0.0
+        """(clean depth (H, W) m, 0 where nothing is hit; color (H, W, 3) uint8) of one frame."""
+        depth, color = self._room_depth.copy(), self._room_color.copy()
+        body = mesh.arrays()
+        rows, cols = self._body_window(body[0])
+        if rows.stop > rows.start and cols.stop > cols.start:
+            z, labels, normals = self._cast(body, self._rays[rows, cols])
+            room_z = depth[rows, cols]
+            near = np.isfinite(z) & ((z < room_z) | (room_z == 0.0))
+            depth[rows, cols] = np.where(near, z, room_z)
+            color[rows, cols] = np.where(near[..., None], self._shade(labels, normals, self._unit_dirs[rows, cols]),
+                                         color[rows, cols])
         return depth, color
 
 
@@ -318,12 +349,14 @@ def write_recording(
     seed: int = 0,
     noise: NoiseModel = NoiseModel(),
     on_frame: Callable[[int, int], None] | None = None,
+    threads: int = 0,
 ) -> dict:
-    """Render ``motion`` into ``out`` (.db3) and ``out.with_suffix('.json')``; returns the sidecar."""
+    """Render ``motion`` into ``out`` (.db3) and ``out.with_suffix('.json')``; returns the sidecar.
+    ``threads``: see :class:`Renderer`."""
     from otpviz.sources.realsense import RecordingWriter
 
     rng = np.random.default_rng(seed)
-    renderer = Renderer(intr, motion.mount, table_xy_m=motion.table_xy_m)
+    renderer = Renderer(intr, motion.mount, table_xy_m=motion.table_xy_m, threads=threads)
     hand_truth, chest_truth, visible = [], [], []
     with RecordingWriter(out, intr, int(round(fps)), depth_scale=DEPTH_SCALE) as writer:
         for k, t in enumerate(motion.t):
@@ -414,6 +447,7 @@ def render_recording(
     fps: float,
     seed: int = 0,
     on_frame: Callable[[int, int], None] | None = None,
+    threads: int = 0,
 ) -> dict:
     """:func:`write_recording` through temporary names, renamed into ``out`` and its sidecar only
     once complete: a failed or interrupted render leaves nothing behind."""
@@ -421,7 +455,7 @@ def render_recording(
     tmp = out.with_name(f".{out.stem}.partial.db3")
     tmp.unlink(missing_ok=True)
     try:
-        sidecar = write_recording(motion, tmp, intr, fps, seed=seed, on_frame=on_frame)
+        sidecar = write_recording(motion, tmp, intr, fps, seed=seed, on_frame=on_frame, threads=threads)
     except BaseException:
         tmp.unlink(missing_ok=True)
         tmp.with_suffix(".json").unlink(missing_ok=True)
@@ -431,12 +465,13 @@ def render_recording(
     return sidecar
 
 
-def render_job(job: tuple[Path, Callable[[], SynthMotion]], intr: Intrinsics, fps: float, seed: int) -> int:
+def render_job(job: tuple[Path, Callable[[], SynthMotion]], intr: Intrinsics, fps: float, seed: int,
+               threads: int = 0) -> int:
     """One task of a batch render: ``(out, motion maker)`` from :func:`plan_renders` rendered
     into ``out``; returns the frames written."""
     out, make = job
     motion = make()
-    render_recording(motion, out, intr, fps, seed=seed)
+    render_recording(motion, out, intr, fps, seed=seed, threads=threads)
     return len(motion.t)
 
 

@@ -17,6 +17,7 @@ Robot frame throughout: meters, z up, y from the robot towards the human; times 
 from __future__ import annotations
 
 import math
+import statistics
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -159,7 +160,7 @@ class BodyTracker:
         if not head_cut:
             zs = body[:, 2]
             self._heights.append(float(np.partition(zs, int(0.99 * (len(zs) - 1)))[int(0.99 * (len(zs) - 1))]))
-            self._height = float(np.median(self._heights))
+            self._height = statistics.median(self._heights)  # np.median on a deque costs 20x more
         height = self._height if self._heights else self._default_height
         band = (body[:, 2] >= cfg.band[0] * height) & (body[:, 2] <= cfg.band[1] * height)
         predicted = self._predict(t)
@@ -223,8 +224,8 @@ class BodyTracker:
         predicted = self._predict(self._last.t + 1e-3) if self._last is not None and self._chests else None
         best, best_score = None, math.inf
         for j in big:
-            zs = pts[..., 2][labels == j]
             if predicted is None:
+                zs = pts[..., 2][labels == j]
                 score = -float(zs.max() - zs.min())  # a table top can have more pixels than a person
             else:
                 xy = pts[..., :2][labels == j]
@@ -290,12 +291,20 @@ def block_min_depth(depth: np.ndarray, depth_scale: float, k: int) -> np.ndarray
     break it at the holes along its edges."""
     h, w = depth.shape[0] // k, depth.shape[1] // k
     if depth.dtype == np.uint16:
-        # in units minus one, "no data" (0) wraps to the largest value, so a minimum filter
-        # skips it; plus one wraps it back to 0
-        near = cv2.erode(depth - np.uint16(1), np.ones((k, k), np.uint8), anchor=(0, 0))[: h * k : k, : w * k : k] + np.uint16(1)
-        return near.astype(np.float32) * np.float32(depth_scale)
-    z = depth_to_meters(depth, depth_scale)
-    z[z <= 0] = np.inf
-    z = cv2.erode(z, np.ones((k, k), np.uint8), anchor=(0, 0))[: h * k : k, : w * k : k]
-    z[~np.isfinite(z)] = 0.0
-    return z
+        # in units minus one, "no data" (0) wraps to the largest value, so a minimum skips it;
+        # plus one wraps it back to 0
+        z = depth[: h * k, : w * k] - np.uint16(1)
+    else:
+        z = depth_to_meters(depth[: h * k, : w * k], depth_scale)
+        z[z <= 0] = np.inf
+    # k strided minima a side: half the time of a k x k erosion, which computes every pixel
+    rows = z[0::k]
+    for i in range(1, k):
+        rows = np.minimum(rows, z[i::k])
+    near = rows[:, 0::k]
+    for i in range(1, k):
+        near = np.minimum(near, rows[:, i::k])
+    if depth.dtype == np.uint16:
+        return (near + np.uint16(1)).astype(np.float32) * np.float32(depth_scale)
+    near[~np.isfinite(near)] = 0.0
+    return near

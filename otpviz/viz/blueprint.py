@@ -35,7 +35,7 @@ def default_blueprint(configs: list[str]) -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.Horizontal(
                     rrb.Spatial2DView(name="depth", origin="world/camera", contents=["+ /world/camera/depth"]),
-                    rrb.Spatial2DView(name="color", origin="world/camera", contents=["+ /world/camera/color"]),
+                    rrb.Spatial2DView(name="color", origin="world/color_camera"),
                 ),
                 rrb.Tabs(*error_views, active_tab=0),
                 rrb.Horizontal(

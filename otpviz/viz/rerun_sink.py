@@ -40,6 +40,12 @@ BOXES = (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2))
 LIMITS = (("coarse", COARSE_BOX_M), ("fine", np.full(3, FINE_BOXES_M[0])))
 
 
+def _pinhole(intr, image_plane_distance: float) -> rr.Pinhole:
+    return rr.Pinhole(focal_length=[intr.fx, intr.fy], principal_point=[intr.ppx, intr.ppy],
+                      resolution=[intr.width, intr.height], camera_xyz=rr.ViewCoordinates.RDF,
+                      image_plane_distance=image_plane_distance)
+
+
 def box_inside(integrated: np.ndarray | None, reference: np.ndarray, half_sizes: np.ndarray) -> bool:
     """Whether an OTP lies in the box of full size ``2 * half_sizes`` around the reference."""
     return integrated is not None and bool(np.all(np.abs(integrated - reference) <= half_sizes))
@@ -70,6 +76,7 @@ class RerunSink:
         self._part = {name: rr.escape_entity_path_part(name) for name in configs}
         self._span: list[tuple[int, float]] = []  # (frame, sensor time) of the first and last frame
         self._static_done = False
+        self._color_camera_done = False
         self._trail: list[np.ndarray] = []
         self._info = info
         self._peak_logged: set[str] = set()
@@ -85,16 +92,7 @@ class RerunSink:
         if mount is not None:
             rec.log("world/camera", rr.Transform3D(translation=mount.position_m, mat3x3=mount.rotation), static=True)
         if frame is not None:
-            intr = frame.intrinsics
-            rec.log(
-                "world/camera",
-                rr.Pinhole(
-                    focal_length=[intr.fx, intr.fy], principal_point=[intr.ppx, intr.ppy],
-                    resolution=[intr.width, intr.height], camera_xyz=rr.ViewCoordinates.RDF,
-                    image_plane_distance=0.12,
-                ),
-                static=True,
-            )
+            rec.log("world/camera", _pinhole(frame.intrinsics, image_plane_distance=0.12), static=True)
         if sf.reference_otp is not None:
             rec.log("world/otp/reference", rr.Points3D([sf.reference_otp], colors=_rgb(255, 0, 255), radii=0.02,
                                                        labels=["reference OTP"]), static=True)
@@ -153,8 +151,25 @@ class RerunSink:
         # thin points: the hand region, its boundary and the OTPs stand out of the scene cloud
         rec.log("world/camera/depth", rr.DepthImage(depth, meter=meter, colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35))
         if frame.color is not None:
+            if not self._color_camera_done:
+                self._log_color_camera(frame)
             ok, jpg = cv2.imencode(".jpg", frame.color[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-            rec.log("world/camera/color", rr.EncodedImage(contents=jpg.tobytes(), media_type="image/jpeg"))
+            rec.log("world/color_camera/color", rr.EncodedImage(contents=jpg.tobytes(), media_type="image/jpeg"))
+
+    def _log_color_camera(self, frame) -> None:
+        """The color camera's own pinhole and pose (static): a D435 recording's native color
+        stream has its own intrinsics and sits about 15 mm beside the depth camera; aligned
+        color (live view, synthetic recordings) gets the depth camera's."""
+        intr = frame.color_intrinsics or frame.intrinsics
+        depth_to_color = np.eye(4) if frame.depth_to_color is None else np.asarray(frame.depth_to_color, float)
+        mount_r = np.eye(3) if self.mount is None else self.mount.rotation
+        mount_t = np.zeros(3) if self.mount is None else np.asarray(self.mount.position_m, float)
+        # robot from color = robot from depth camera, times depth camera from color camera
+        r = mount_r @ depth_to_color[:3, :3].T
+        t = mount_t - r @ depth_to_color[:3, 3]
+        self.rec.log("world/color_camera", rr.Transform3D(translation=t, mat3x3=r), static=True)
+        self.rec.log("world/color_camera", _pinhole(intr, image_plane_distance=0.1), static=True)
+        self._color_camera_done = True
 
     def _log_styles(self, sf: SessionFrame) -> None:
         """Colors, sizes and labels, logged once as static: per frame only positions (and box
