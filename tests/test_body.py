@@ -129,6 +129,18 @@ def test_a_person_walking_in_from_the_edge_of_the_view():
                for k in (first_in, first_in + 1) if out[k][1].position_robot is not None) < 0.05
 
 
+def test_a_hand_reaching_into_view_from_a_cut_torso_stays_tracked():
+    """The torso cut by the image's right edge and never tracked (the body says lost, but a
+    person in view): the hand reaching into the middle of the image is tracked in every frame.
+    It used to be dropped every other frame as "the person is out of view"."""
+    poses = [standing(x=1.0, y=1.1, facing=(0.0, -1.0), hand=(0.35, 0.55, 1.05)) for _ in range(8)]
+    out = track(poses)
+    assert all(e.status is BodyStatus.LOST and e.in_view for e, _ in out)
+    for (_, obs), j in zip(out, poses):
+        assert obs.status is not TrackStatus.LOST, obs.reason
+        assert np.linalg.norm(obs.position_robot - hand_center(j)) < 0.04
+
+
 def test_hand_visibility_rule():
     """In view and not behind something: visible; behind the torso or out of the image: not."""
     renderer = Renderer(SMALL, MOUNT)

@@ -94,6 +94,7 @@ class BodyEstimate:
     depth: np.ndarray | None = field(default=None, repr=False)  # (H/stride, W/stride) camera z, m
     processing_ms: float = 0.0
     reason: str = ""
+    in_view: bool = False  # a person is in view, even where their torso is cut and not tracked
 
     @property
     def right(self) -> np.ndarray | None:
@@ -173,13 +174,15 @@ class BodyTracker:
             arm = _near_segment(body, last.right_shoulder, np.asarray(hand_m, float), cfg.arm_radius_m)
             if (band & ~arm).sum() >= 8:
                 band &= ~arm
-        est = BodyEstimate(t=t, status=BodyStatus.TRACKED, height_m=height, stride=k, mask=mask, points=pts, depth=z)
+        est = BodyEstimate(t=t, status=BodyStatus.TRACKED, height_m=height, stride=k, mask=mask, points=pts, depth=z,
+                           in_view=True)
         cut_side = x0 == 0 or x0 + w >= mask.shape[1]
         cut = band.sum() < 8 or (cut_side and self._torso_cut(mask, pts, height))
         if cut:
             # what is in view of a cut torso lies to one side of its axis: predict, and with no
             # track yet say the torso is not in view rather than guess
             if predicted is None:
+                lost.in_view = True
                 return self._lose(lost, "the person's torso is not in view (cut by the edge of the image)")
             chest = predicted
         else:

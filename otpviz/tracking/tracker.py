@@ -216,12 +216,12 @@ class HandTracker:
 
     def _leaving_view(self, frame: Frame, position: np.ndarray) -> str:
         """Why a hand at ``position`` (camera frame) is taken for gone ("" if it is not): the
-        person left the view, or their torso is leaving it and the hand is at the image's edge
-        (what is tracked there is the stump of an arm cut by the edge)."""
+        person left the view, or their torso is cut by the image's edge (tracked or not) and the
+        hand is at that edge (what is tracked there is the stump of an arm cut by the edge)."""
         body = self._body
         if body is None or body.status is BodyStatus.TRACKED:
             return ""
-        if body.status is BodyStatus.LOST:
+        if body.status is BodyStatus.LOST and not body.in_view:
             return f"the person is out of view ({body.reason})"
         uv = project(frame.intrinsics, position)
         intr, m = frame.intrinsics, self.config.edge_margin_px
