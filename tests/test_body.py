@@ -141,6 +141,18 @@ def test_a_hand_reaching_into_view_from_a_cut_torso_stays_tracked():
         assert np.linalg.norm(obs.position_robot - hand_center(j)) < 0.04
 
 
+def test_a_limb_cut_by_the_image_border_is_not_taken_for_the_hand():
+    """The right side of the person beyond the image's left border, hand out of view: what the
+    border (there: the D435's no-depth band) cuts looks like the end of an arm, but the tracker
+    says lost instead of starting on it (it took a point 36 cm from the hand)."""
+    poses = [standing(x=-0.95, y=1.1, facing=(0.0, -1.0)) for _ in range(6)]
+    (frame, clean), = frames_of(poses[:1])
+    assert not hand_visible(SMALL, MOUNT, clean, hand_center(poses[0]), NoiseModel().max_range_m)
+    out = track(poses)
+    assert all(e.status is BodyStatus.TRACKED for e, _ in out)
+    assert all(obs.status is TrackStatus.LOST for _, obs in out)
+
+
 def test_hand_visibility_rule():
     """In view and not behind something: visible; behind the torso or out of the image: not."""
     renderer = Renderer(SMALL, MOUNT)

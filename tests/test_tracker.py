@@ -363,6 +363,23 @@ def test_hand_jump_faster_than_a_human_is_a_loss():
     assert obs.status is TrackStatus.LOST and ("jumped" in obs.reason or "point within" in obs.reason)
 
 
+def test_a_hand_turning_back_next_to_another_surface_stays_tracked():
+    """A hand swinging at 3 m/s turns back, a thigh-sized sphere 25 cm beyond it: the motion
+    prior's guess lands nearer the thigh than the hand. Searching again where the hand was keeps
+    it; the guess alone jumped 23 cm, which the tracker took for a loss."""
+    start, v = np.array([0.30, 0.2, 1.0]), np.array([-3.0, 0.0, 0.0])
+    hands = [start + v * k / 30 for k in range(4)]
+    hands.append(hands[-1] - v / 3 / 30)
+    thigh = hands[-2] + [-0.25, 0.0, 0.0]
+    u, w = (int(round(c)) for c in project(SMALL, hands[0]))
+    tracker = HandTracker(initializer=PixelInitializer(u, w), mount=CameraMount())
+    for k, hand in enumerate(hands):
+        scene = Scene().add_sphere(hand, 0.04).add_sphere(thigh, 0.08)
+        (obs,) = tracker.process(depth_frame(scene.render(SMALL), SMALL, k / 30, k))
+        assert obs.status is not TrackStatus.LOST, obs.reason
+        assert np.linalg.norm(obs.position - hand) < 0.02
+
+
 def test_bad_frames_never_crash():
     tracker = HandTracker(mount=CameraMount())
     hand = np.array([0.15, 0.05, 1.0])

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from otpviz.geometry import CameraMount, deproject_pixel, ray_table, within
+from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, ray_table, within
 from otpviz.tracking.body import BodyStatus
 from otpviz.tracking.hand import depth_to_meters
 from otpviz.types import HANDS, Frame
@@ -227,7 +227,7 @@ class DepthInitializer(Initializer):
 
     def detect(self, frame: Frame, body=None) -> np.ndarray:
         if _usable(body):
-            return self.mount.to_camera(self.hand_on_body(body))
+            return self.mount.to_camera(self.hand_on_body(body, intr=frame.intrinsics))
         return self._tip(frame, strict=False)
 
     def reanchor(self, frame: Frame, body=None, current=None) -> np.ndarray | None:
@@ -250,7 +250,7 @@ class DepthInitializer(Initializer):
             try:
                 # a hand on the tracked side only: with the heading known to some 30 degrees, the
                 # other hand swinging forwards while walking looks like a hand reaching across
-                found = self.hand_on_body(body, across=current is None)
+                found = self.hand_on_body(body, across=current is None, intr=frame.intrinsics)
             except InitError:
                 return None
         if current is not None:
@@ -262,15 +262,17 @@ class DepthInitializer(Initializer):
                 return None
         return self.mount.to_camera(found)
 
-    def hand_on_body(self, body, across: bool = True) -> np.ndarray:
+    def hand_on_body(self, body, across: bool = True, intr: Intrinsics | None = None) -> np.ndarray:
         """The hand on a tracked body (robot frame, m): of the person's points within an arm's
         reach of the hand side's shoulder that are neither torso nor legs, the one farthest from
         that shoulder (the end of the arm), averaged over ``tip_radius_m``. Torso, hips and
         thighs are what lies within ``core_radius_m`` of the body's vertical axis (a horizontal
         distance: the heading is only known to some 30 degrees). A point with the body
-        continuing below it is a knee or a thigh in a stride, not a hand (``across``: see
-        :meth:`_arm_score`)."""
+        continuing below it is a knee or a thigh in a stride, not a hand, nor is an end at the
+        border of the depth image (``intr``: its intrinsics; without them this is not checked;
+        ``across``: see :meth:`_arm_score`)."""
         pts = body.points[body.mask]
+        cut = None if intr is None else _at_border(body, intr)[body.mask]
         best = None
         for side in self._sides():
             ok, score = self._arm_score(body, pts, side, across=across)
@@ -278,7 +280,7 @@ class DepthInitializer(Initializer):
                 continue
             arm = pts[ok]
             for i in np.argsort(-score[ok])[:TIP_CANDIDATES]:
-                hand = self._hand_at(pts, arm, arm[i], body.chest)
+                hand = self._hand_at(pts, arm, arm[i], body.chest, None if cut is None else cut[ok])
                 if hand is not None:
                     if best is None or score[ok][i] > best[0]:
                         best = (score[ok][i], hand)
@@ -287,13 +289,16 @@ class DepthInitializer(Initializer):
             raise InitError(f"no {self.hand} hand in view: no arm reaches out of the tracked body")
         return best[1]
 
-    def _hand_at(self, pts: np.ndarray, arm: np.ndarray, tip: np.ndarray, body_axis: np.ndarray) -> np.ndarray | None:
+    def _hand_at(self, pts: np.ndarray, arm: np.ndarray, tip: np.ndarray, body_axis: np.ndarray,
+                 arm_cut: np.ndarray | None = None) -> np.ndarray | None:
         """The hand at the end of an arm ``tip`` (robot frame): the mean of the arm's points
         within ``tip_radius_m`` of it, or None where that is no hand: too few points (flying
-        pixels behind a silhouette join the blob sparsely, far from the body's axis) or the body
-        (``pts``) continuing below it like a leg."""
-        near = arm[np.sum((arm - tip) ** 2, axis=1) < self.tip_radius_m**2]
-        if len(near) < TIP_MIN_POINTS:
+        pixels behind a silhouette join the blob sparsely, far from the body's axis), the image's
+        border within CUT_RADIUS_M (``arm_cut``, per arm point: a thigh or a forearm cut by the
+        border ends there too), or the body (``pts``) continuing below it like a leg."""
+        d2 = np.sum((arm - tip) ** 2, axis=1)
+        near = arm[d2 < self.tip_radius_m**2]
+        if len(near) < TIP_MIN_POINTS or (arm_cut is not None and arm_cut[d2 < CUT_RADIUS_M**2].any()):
             return None
         hand = near.mean(axis=0)
         return None if _on_leg(pts, hand, body_axis) else hand
@@ -465,6 +470,26 @@ def _on_leg(pts: np.ndarray, p: np.ndarray, axis: np.ndarray) -> bool:
     near = ((dz > LEG_BELOW_M[0]) & (dz < LEG_BELOW_M[1]) & (r > r_p - LEG_INWARD_M)
             & ((pts[:, 0] - p[0]) ** 2 + (pts[:, 1] - p[1]) ** 2 < LEG_RADIUS_M**2))
     return int(near.sum()) >= LEG_MIN_POINTS
+
+
+#: the D435's stereo baseline (m): the left fx * baseline / z pixels of its depth image are seen
+#: by the left imager alone and hold no depth, so what the image's left border cuts ends there
+STEREO_BASELINE_M = 0.05
+#: an arm's end with the image's border this close is a limb cut by the border, not a hand (dev
+#: renders: the last second's p95 10.1 -> 7.3 cm and 11.6 -> 7.7 cm; 6 cm gave 7.9 and 8.8)
+CUT_RADIUS_M = 0.10
+
+
+def _at_border(body, intr: Intrinsics) -> np.ndarray:
+    """(H/k, W/k) bool: grid cells on the border of what the depth image can show, within a cell:
+    its four sides, and on the left the no-depth band at each cell's depth."""
+    z = body.depth
+    cols = np.arange(z.shape[1], dtype=np.float32) * body.stride
+    border = cols[None, :] <= intr.fx * STEREO_BASELINE_M / np.maximum(z, 0.1) + 1.5 * body.stride
+    border[:, -2:] = True
+    border[:2, :] = True
+    border[-2:, :] = True
+    return border
 
 
 def _usable(body) -> bool:

@@ -193,9 +193,15 @@ class HandTracker:
             # search where the hand should be now: at 2 m/s it moves 7 cm a frame, and the point
             # closest to where it was is then on the wrist
             guess = self._prev if self._velocity is None else self._prev + self._velocity * min(dt, 0.1)
-            est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, guess, self.config,
-                              self.initializer.arm_root(self._body))
+            root = self.initializer.arm_root(self._body)
+            est = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, guess, self.config, root)
             jump = float(np.linalg.norm(est.position - self._prev))
+            if jump > self.config.max_speed_mps * dt and self._velocity is not None:
+                # the motion prior overshot onto another surface (the hand stopped or turned):
+                # search again where the hand was
+                retry = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, self._prev, self.config, root)
+                if float(np.linalg.norm(retry.position - self._prev)) < jump:
+                    est, jump = retry, float(np.linalg.norm(retry.position - self._prev))
             if jump > self.config.max_speed_mps * dt:
                 raise TrackingFailure(f"hand jumped {jump:.2f} m in {dt * 1000:.0f} ms ({jump / dt:.1f} m/s)")
         except TrackingFailure as exc:
