@@ -5,8 +5,10 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, project, ray_table
+from otpviz.geometry import CameraMount, Intrinsics, column_medians, deproject_pixel, project, ray_table
 from otpviz.sources.analytic import DEPTH_SCALE, Scene, depth_frame, person_scene
 from otpviz.tracking.hand import TrackerConfig, locate_hand, locate_hand_reference
 from otpviz.tracking.init import AsyncInitializer, DepthInitializer, InitError, Initializer, InitJob, PixelInitializer
@@ -403,6 +405,14 @@ def test_bad_frames_never_crash():
     (obs,) = tracker.process(Frame(np.zeros((10, 10), np.uint16), 1.0, SMALL, 3 / 30, 3, time.perf_counter()))
     assert obs.status is TrackStatus.LOST and "bad frame" in obs.reason
     assert tracker.stats.bad == 2
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 400), st.integers(1, 4), st.sampled_from([np.float32, np.float64]), st.integers(0, 2**32 - 1))
+def test_column_medians_equal_numpys(n, c, dtype, seed):
+    points = np.random.default_rng(seed).normal(0.0, 2.0, (n, c)).astype(dtype)
+    points[::3] = np.round(points[::3])  # ties
+    np.testing.assert_array_equal(column_medians(points), np.median(points, axis=0))
 
 
 def test_ray_table_matches_pinhole():

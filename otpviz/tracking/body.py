@@ -26,7 +26,7 @@ from enum import Enum
 import cv2
 import numpy as np
 
-from otpviz.geometry import CameraMount, Intrinsics, ray_table, within
+from otpviz.geometry import CameraMount, Intrinsics, column_medians, ray_table, within
 from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.tracking.hand import depth_to_meters
 
@@ -151,7 +151,8 @@ class BodyTracker:
         big = [j for j in range(1, n) if area[j] >= cfg.min_area_m2]
         if not big:
             return self._lose(lost, f"no person in view: the largest blob covers {area[1:].max():.3f} m²")
-        label = self._pick(big, labels, pts, stats)
+        track_v = self._velocity()  # of the track so far: once a frame, it is all Python
+        label = self._pick(big, labels, pts, track_v)
         if label is None:
             return self._lose(lost, "the tracked person left: no blob near where they were going")
         mask = labels == label
@@ -164,7 +165,7 @@ class BodyTracker:
             self._height = statistics.median(self._heights)  # np.median on a deque costs 20x more
         height = self._height if self._heights else self._default_height
         band = (body[:, 2] >= cfg.band[0] * height) & (body[:, 2] <= cfg.band[1] * height)
-        predicted = self._predict(t)
+        predicted = self._predict(t, track_v)
         last = self._last
         reaching = hand_m is not None and last is not None and last.chest is not None and self._reaching(last, hand_m)
         if reaching:
@@ -186,7 +187,7 @@ class BodyTracker:
                 return self._lose(lost, "the person's torso is not in view (cut by the edge of the image)")
             chest = predicted
         else:
-            front = np.median(body[band], axis=0)
+            front = column_medians(body[band])
             ray = front[:2] - np.asarray(self.mount.position_m[:2])
             chest = np.array([*(front[:2] + cfg.torso_depth_m * ray / max(np.linalg.norm(ray), 1e-6)), cfg.chest_ratio * height])
             if reaching and predicted is not None and last.standing:
@@ -222,17 +223,19 @@ class BodyTracker:
             self._rays, self._rays_for = self.mount.robot_rays(rays), intr
         return self._rays
 
-    def _pick(self, big: list[int], labels: np.ndarray, pts: np.ndarray, stats) -> int | None:
+    def _pick(self, big: list[int], labels: np.ndarray, pts: np.ndarray, track_v: np.ndarray) -> int | None:
         """The tracked person's blob: nearest the predicted chest; at the start, the tallest."""
-        predicted = self._predict(self._last.t + 1e-3) if self._last is not None and self._chests else None
+        predicted = self._predict(self._last.t + 1e-3, track_v) if self._last is not None and self._chests else None
         best, best_score = None, math.inf
+        flat = pts.reshape(-1, 3)
         for j in big:
             if predicted is None:
                 zs = pts[..., 2][labels == j]
                 score = -float(zs.max() - zs.min())  # a table top can have more pixels than a person
             else:
-                xy = pts[..., :2][labels == j]
-                score = float(np.min(np.sum((xy[:: max(1, len(xy) // 200)] - predicted[:2]) ** 2, axis=1)))
+                cells = np.flatnonzero(labels == j)
+                xy = flat[cells[:: max(1, len(cells) // 200)], :2]
+                score = float(np.min(np.sum((xy - predicted[:2]) ** 2, axis=1)))
                 if score > self.config.max_jump_m**2:
                     continue
             if score < best_score:
@@ -250,12 +253,11 @@ class BodyTracker:
         band = mask & (zs >= self.config.band[0] * height) & (zs <= self.config.band[1] * height)
         return bool(band[:, 0].any() or band[:, -1].any())
 
-    def _predict(self, t: float) -> np.ndarray | None:
-        """The chest at ``t`` from the track (constant velocity), if measured recently."""
+    def _predict(self, t: float, v: np.ndarray) -> np.ndarray | None:
+        """The chest at ``t`` from the track at its velocity ``v``, if measured recently."""
         if not self._chests or t - self._measured_t > self.config.max_predict_s:
             return None
         t_last, *last = self._chests[-1]
-        v = self._velocity()
         return np.asarray(last) + v * (t - t_last)
 
     def _velocity(self) -> np.ndarray:
