@@ -189,8 +189,8 @@ class Renderer:
 
     def __init__(self, intr: Intrinsics, mount: CameraMount, wall_y_m: float = 7.0, table_xy_m=None,
                  threads: int = 0) -> None:
-        """``threads``: the ray caster's threads (0: every core). One per task when a batch runs
-        on several workers: on a 2-core machine two workers of two threads each ran slower than one."""
+        """``threads``: the ray caster's threads (0: every core); one per task when a batch runs
+        on several workers, which would otherwise fight over the cores."""
         import open3d as o3d
 
         self.o3d = o3d

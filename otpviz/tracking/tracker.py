@@ -199,9 +199,13 @@ class HandTracker:
             if jump > self.config.max_speed_mps * dt and self._velocity is not None:
                 # the motion prior overshot onto another surface (the hand stopped or turned):
                 # search again where the hand was
-                retry = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, self._prev, self.config, root)
-                if float(np.linalg.norm(retry.position - self._prev)) < jump:
-                    est, jump = retry, float(np.linalg.norm(retry.position - self._prev))
+                try:
+                    retry = locate_hand(frame.depth, frame.depth_scale, frame.intrinsics, self._prev, self.config, root)
+                    retry_jump = float(np.linalg.norm(retry.position - self._prev))
+                    if retry_jump < jump:
+                        est, jump = retry, retry_jump
+                except TrackingFailure:
+                    pass  # the jump is what is reported
             if jump > self.config.max_speed_mps * dt:
                 raise TrackingFailure(f"hand jumped {jump:.2f} m in {dt * 1000:.0f} ms ({jump / dt:.1f} m/s)")
         except TrackingFailure as exc:
