@@ -476,7 +476,8 @@ def _on_leg(pts: np.ndarray, p: np.ndarray, axis: np.ndarray) -> bool:
 #: by the left imager alone and hold no depth, so what the image's left border cuts ends there
 STEREO_BASELINE_M = 0.05
 #: an arm's end with the image's border this close is a limb cut by the border, not a hand (dev
-#: renders: the last second's p95 10.1 -> 7.3 cm and 11.6 -> 7.7 cm; 6 cm gave 7.9 and 8.8)
+#: renders, seeds 0 / 1: the last second's p95 10.1 -> 7.3 cm and 11.6 -> 7.7 cm; 6 cm gave 7.9
+#: and 8.8, 15 cm the same as 10 cm)
 CUT_RADIUS_M = 0.10
 
 
