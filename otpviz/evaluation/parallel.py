@@ -44,6 +44,11 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def in_process(workers: int, scheduler: str | None, n_items: int) -> bool:
+    """Whether :func:`fan_out` runs the batch in this process, with no cluster."""
+    return scheduler is None and (workers <= 1 or n_items <= 1)
+
+
 def fan_out(
     fn: Callable,
     items: Sequence,
@@ -56,7 +61,7 @@ def fan_out(
     order; ``on_done(k)`` as item k completes (``names`` label the tasks and the failures).
     ``scheduler``: the address of a running Dask scheduler; else ``workers`` local worker
     processes (1: in this process, no cluster)."""
-    if scheduler is None and (workers <= 1 or len(items) <= 1):
+    if in_process(workers, scheduler, len(items)):
         return _serial(fn, items, names, on_done)
     import dask
     from dask.distributed import Client, LocalCluster
@@ -133,8 +138,9 @@ def render_all(jobs: list, intr, fps: float, seed: int, workers: int | None = No
     if workers is None:
         workers = default_workers() if len(jobs) >= MIN_RENDERS_FOR_CLUSTER else 1
 
-    spread = scheduler is not None or (workers > 1 and len(jobs) > 1)
-    task = functools.partial(render_job, intr=intr, fps=fps, seed=seed, threads=1 if spread else 0)
+    # one ray-casting thread per task when the tasks share the cores
+    threads = 0 if in_process(workers, scheduler, len(jobs)) else 1
+    task = functools.partial(render_job, intr=intr, fps=fps, seed=seed, threads=threads)
     done, failures = fan_out(task, jobs,
                              [p.name for p, _ in jobs], workers, scheduler, on_done)
     return sum(d for d in done if d is not None), failures

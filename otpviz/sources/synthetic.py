@@ -234,7 +234,7 @@ class Renderer:
         """The pixel rows and columns that can see ``vertices_m`` (robot frame): their projected
         bounding box with a pixel to spare, or the whole image when the pinhole cannot say."""
         whole = slice(0, self.intr.height), slice(0, self.intr.width)
-        cam = (vertices_m - np.asarray(self.mount.position_m)) @ self.mount.rotation
+        cam = self.mount.to_camera(vertices_m)
         if self.intr.distorted or cam[:, 2].min() < 0.05:
             return whole
         u = self.intr.fx * cam[:, 0] / cam[:, 2] + self.intr.ppx

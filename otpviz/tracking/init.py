@@ -278,12 +278,12 @@ class DepthInitializer(Initializer):
             ok, score = self._arm_score(body, pts, side, across=across)
             if ok.sum() < 3:
                 continue
-            arm = pts[ok]
-            for i in np.argsort(-score[ok])[:TIP_CANDIDATES]:
-                hand = self._hand_at(pts, arm, arm[i], body.chest, None if cut is None else cut[ok])
+            arm, arm_score, arm_cut = pts[ok], score[ok], None if cut is None else cut[ok]
+            for i in np.argsort(-arm_score)[:TIP_CANDIDATES]:
+                hand = self._hand_at(pts, arm, arm[i], body.chest, arm_cut)
                 if hand is not None:
-                    if best is None or score[ok][i] > best[0]:
-                        best = (score[ok][i], hand)
+                    if best is None or arm_score[i] > best[0]:
+                        best = (arm_score[i], hand)
                     break
         if best is None:
             raise InitError(f"no {self.hand} hand in view: no arm reaches out of the tracked body")
