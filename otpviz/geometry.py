@@ -86,6 +86,23 @@ def ray_table(intr: Intrinsics) -> np.ndarray:
     return table
 
 
+@lru_cache(maxsize=8)
+def ray_planes(intr: Intrinsics) -> np.ndarray:
+    """(2, H, W) float32: :func:`ray_table` as its x/z and y/z planes, each contiguous (window
+    arithmetic on a plane is faster than on every other float of the table)."""
+    planes = np.ascontiguousarray(np.moveaxis(ray_table(intr), -1, 0))
+    planes.setflags(write=False)
+    return planes
+
+
+def points_on_rays(ray_planes: np.ndarray, z: np.ndarray, origin: np.ndarray) -> list[np.ndarray]:
+    """The x, y, z planes (each shaped like ``z``, float32) of the points ``origin + z * ray``,
+    for depths ``z`` (m) along rays given as planes by :meth:`CameraMount.robot_rays`. Plane by
+    plane, 3-5x faster than broadcasting over a last axis of 3."""
+    origin = np.asarray(origin, np.float32)
+    return [ray_planes[c] * z + origin[c] for c in range(3)]
+
+
 def within(a: np.ndarray, lohi: tuple[float, float]) -> np.ndarray:
     """Where ``a`` lies in the closed interval ``lohi``."""
     return (a >= lohi[0]) & (a <= lohi[1])
@@ -147,11 +164,12 @@ class CameraMount:
         return self._rotation
 
     def robot_rays(self, rays: np.ndarray) -> np.ndarray:
-        """(..., 3) float32 robot-frame offsets from the camera per meter of camera depth, for
-        camera rays (..., 2) from :func:`ray_table`: a point at depth z (m) lies at
-        ``position_m + z * ray`` (one matmul per camera, not per frame)."""
+        """(3, ...) float32 robot-frame offsets from the camera per meter of camera depth, as
+        x, y, z planes, for camera rays (..., 2) from :func:`ray_table`: a point at depth z (m)
+        lies at ``position_m + z * ray`` (one matmul per camera, not per frame; see
+        :func:`points_on_rays`)."""
         cam = np.concatenate([rays, np.ones(rays.shape[:-1] + (1,), np.float32)], axis=-1)
-        return (cam @ self._rotation.T).astype(np.float32)
+        return np.ascontiguousarray(np.moveaxis((cam @ self._rotation.T).astype(np.float32), -1, 0))
 
     def to_robot(self, points_cam: np.ndarray) -> np.ndarray:
         """Camera-frame points (..., 3) to the robot frame."""

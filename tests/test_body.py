@@ -4,11 +4,13 @@ in profile, a person walking in from the edge of the view; and the walker/stande
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from otpviz.geometry import CameraMount, Intrinsics
+from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, ray_table
 from otpviz.sources import body as B
 from otpviz.sources.synthetic import DEPTH_SCALE, NoiseModel, Renderer, body_mesh, hand_center, hand_visible
-from otpviz.tracking.body import BodyStatus, BodyTracker, block_min_depth
+from otpviz.tracking.body import BodyStatus, BodyTracker, block_min_depth, grid_blobs
 from otpviz.tracking.init import DepthInitializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.types import Frame, TrackStatus
@@ -59,6 +61,32 @@ def test_block_min_depth_keeps_the_nearest_valid_depth():
     d[1, 2], d[2, 1], d[6, 7] = 2000, 1500, 900
     np.testing.assert_allclose(block_min_depth(d, 0.001, 4), [[1.5, 0.0], [0.0, 0.9]])
     np.testing.assert_allclose(block_min_depth(d.astype(np.float32) / 1000, 1.0, 4), [[1.5, 0.0], [0.0, 0.9]])
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 40), st.integers(1, 7), st.integers(0, 2**32 - 1))
+def test_block_min_depth_equals_the_minimum_over_each_block(h, w, k, seed):
+    """Any size (the image cropped to whole blocks), any block; 0 and NaN are no data."""
+    rng = np.random.default_rng(seed)
+    units = rng.integers(0, 4000, (h, w)).astype(np.uint16)
+    units[rng.random((h, w)) < 0.4] = 0
+    hb, wb = h // k, w // k
+    blocks = units[: hb * k, : wb * k].reshape(hb, k, wb, k).swapaxes(1, 2).reshape(hb, wb, k * k).astype(float)
+    blocks[blocks == 0] = np.inf
+    expected = np.min(blocks, axis=2, initial=np.inf)
+    expected[~np.isfinite(expected)] = 0.0
+    np.testing.assert_allclose(block_min_depth(units, 0.001, k), expected * 0.001, rtol=1e-6)
+    meters = units.astype(np.float32) / 1000
+    meters[units == 0] = np.nan
+    np.testing.assert_allclose(block_min_depth(meters, 1.0, k), expected * 0.001, rtol=1e-6)
+
+
+def test_grid_points_are_the_deprojected_pixels_in_the_robot_frame():
+    z = np.random.default_rng(0).uniform(0.5, 3.0, (SMALL.height, SMALL.width)).astype(np.float32)
+    _, _, _, pts = grid_blobs(z, MOUNT.robot_rays(ray_table(SMALL)), MOUNT.position_m, ((-9, 9),) * 3, 0.5)
+    for u, v in ((0, 0), (211, 120), (423, 239)):
+        expected = MOUNT.to_robot(deproject_pixel(SMALL, u, v, float(z[v, u])))
+        np.testing.assert_allclose(pts[v, u], expected, atol=1e-5)
 
 
 @pytest.mark.parametrize("facing, tolerance_m", [((0.0, -1.0), 0.06), ((1.0, 0.0), 0.10)], ids=["facing the robot", "in profile"])

@@ -26,7 +26,7 @@ from enum import Enum
 import cv2
 import numpy as np
 
-from otpviz.geometry import CameraMount, Intrinsics, column_medians, ray_table, within
+from otpviz.geometry import CameraMount, Intrinsics, column_medians, points_on_rays, ray_table, within
 from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.tracking.hand import depth_to_meters
 
@@ -137,12 +137,7 @@ class BodyTracker:
         cfg = self.config
         k = self.stride(intr)
         z = block_min_depth(depth, depth_scale, k)
-        pts = self._robot_rays(intr) * z[..., None] + self._origin
-        inside = (z > 0) & within(pts[..., 0], cfg.x_m) & within(pts[..., 1], cfg.y_m) & within(pts[..., 2], cfg.z_m)
-        jump = np.zeros_like(inside)
-        jump[:, 1:] |= np.abs(np.diff(z, axis=1)) > cfg.edge_m
-        jump[1:, :] |= np.abs(np.diff(z, axis=0)) > cfg.edge_m
-        n, labels, stats, _ = cv2.connectedComponentsWithStats((inside & ~jump).view(np.uint8), connectivity=4)
+        n, labels, stats, pts = grid_blobs(z, self._robot_rays(intr), self._origin, (cfg.x_m, cfg.y_m, cfg.z_m), cfg.edge_m)
         lost = BodyEstimate(t=t, status=BodyStatus.LOST, stride=k, points=pts, depth=z)
         if n <= 1:
             return self._lose(lost, "no person in view: nothing inside the interaction volume")
@@ -215,7 +210,7 @@ class BodyTracker:
         return max(1, int(round(intr.width / self.config.grid_width_px)))
 
     def _robot_rays(self, intr: Intrinsics) -> np.ndarray:
-        """(H/k, W/k, 3) robot-frame ray of each grid pixel, scaled so depth z along it is the
+        """(3, H/k, W/k) robot-frame ray of each grid pixel, scaled so depth z along it is the
         robot-frame offset from the camera (one matmul per camera)."""
         if self._rays_for != intr:
             k = self.stride(intr)
@@ -283,6 +278,23 @@ class BodyTracker:
         return est
 
 
+def grid_blobs(z: np.ndarray, ray_planes: np.ndarray, origin: np.ndarray, box, edge_m: float):
+    """The blobs of a depth grid: (n, labels, stats) of OpenCV's 4-connected components, and
+    the grid's robot-frame points (H, W, 3). ``z``: camera depth (m, 0 = none) along the rays
+    ``ray_planes`` (:meth:`CameraMount.robot_rays`) from ``origin`` (the camera, robot frame);
+    ``box``: the x, y, z ranges (m, robot frame) where the blobs lie. Neighbours more than
+    ``edge_m`` apart in depth are cut apart, so surfaces touching in the image separate."""
+    planes = points_on_rays(ray_planes, z, origin)
+    inside = z > 0
+    for plane, lohi in zip(planes, box):
+        inside &= within(plane, lohi)
+    jump = np.zeros_like(inside)
+    jump[:, 1:] |= np.abs(np.diff(z, axis=1)) > edge_m
+    jump[1:, :] |= np.abs(np.diff(z, axis=0)) > edge_m
+    n, labels, stats, _ = cv2.connectedComponentsWithStats((inside & ~jump).view(np.uint8), connectivity=4)
+    return n, labels, stats, np.stack(planes, axis=-1)
+
+
 def _near_segment(pts: np.ndarray, a: np.ndarray, b: np.ndarray, radius_m: float) -> np.ndarray:
     """Which of the points (N, 3) lie within ``radius_m`` of the segment from ``a`` to ``b``."""
     ab = b - a
@@ -297,19 +309,25 @@ def block_min_depth(depth: np.ndarray, depth_scale: float, k: int) -> np.ndarray
     h, w = depth.shape[0] // k, depth.shape[1] // k
     if depth.dtype == np.uint16:
         # in units minus one, "no data" (0) wraps to the largest value, so a minimum skips it;
-        # plus one wraps it back to 0
-        z = depth[: h * k, : w * k] - np.uint16(1)
+        # plus one wraps it back to 0. Row by row: one whole-image temporary costs more than
+        # the minima
+        def row(i):
+            return depth[i : h * k : k, : w * k] - np.uint16(1)
     else:
         z = depth_to_meters(depth[: h * k, : w * k], depth_scale)
         z[z <= 0] = np.inf
+
+        def row(i):
+            return z[i::k]
     # k strided minima a side: half the time of a k x k erosion, which computes every pixel
-    rows = z[0::k]
+    rows = row(0).copy()
     for i in range(1, k):
-        rows = np.minimum(rows, z[i::k])
-    near = rows[:, 0::k]
+        np.minimum(rows, row(i), out=rows)
+    near = rows[:, 0::k].copy()
     for i in range(1, k):
-        near = np.minimum(near, rows[:, i::k])
+        np.minimum(near, rows[:, i::k], out=near)
     if depth.dtype == np.uint16:
-        return (near + np.uint16(1)).astype(np.float32) * np.float32(depth_scale)
+        near += np.uint16(1)
+        return near.astype(np.float32) * np.float32(depth_scale)
     near[~np.isfinite(near)] = 0.0
     return near

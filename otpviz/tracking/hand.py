@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from otpviz.geometry import Intrinsics, project, ray_table
+from otpviz.geometry import Intrinsics, project, ray_planes, ray_table
 
 
 @dataclass(frozen=True)
@@ -98,7 +98,9 @@ class TrackingFailure(Exception):
 def depth_to_meters(depth: np.ndarray, depth_scale: float) -> np.ndarray:
     """uint16 depth units or float meters to float32 meters, 0 where there is no data."""
     if depth.dtype == np.uint16:
-        return depth.astype(np.float32) * np.float32(depth_scale)
+        z = depth.astype(np.float32)
+        z *= np.float32(depth_scale)
+        return z
     z = depth.astype(np.float32, copy=True)
     z[~np.isfinite(z)] = 0.0
     return z
@@ -134,12 +136,22 @@ def _window(intr: Intrinsics, u: float, v: float, radius_m: float, z_m: float):
 
 
 def _deproject_window(depth, depth_scale, rays, cfg, bounds):
-    """X, Y, Z (m) and validity of the pixels in ``bounds``; ``rays`` from :func:`ray_table`."""
+    """X, Y, Z (m) and validity of the pixels in ``bounds``; ``rays`` from :func:`ray_planes`."""
     u0, u1, v0, v1 = bounds
     z = depth_to_meters(depth[v0:v1, u0:u1], depth_scale)
     valid = (z > cfg.min_depth_m) & (z < cfg.max_depth_m)
-    rays = rays[v0:v1, u0:u1]
-    return rays[..., 0] * z, rays[..., 1] * z, z, valid
+    return rays[0, v0:v1, u0:u1] * z, rays[1, v0:v1, u0:u1] * z, z, valid
+
+
+def _dist2(X: np.ndarray, Y: np.ndarray, Z: np.ndarray, p) -> np.ndarray:
+    """Squared distance (m²) of each pixel's point (X, Y, Z planes) from ``p`` (float32s)."""
+    d2 = X - p[0]
+    d2 *= d2
+    for plane, c in ((Y, p[1]), (Z, p[2])):
+        t = plane - c
+        t *= t
+        d2 += t
+    return d2
 
 
 def locate_hand(
@@ -158,13 +170,13 @@ def locate_hand(
 
     # 1. seed: the point closest to x_prev, searched on every other pixel of the search window
     #    and refined in the region window (the closest point moves by at most a pixel or two)
-    rays = ray_table(intr)
+    rays = ray_planes(intr)
     coarse = _halve(search)
-    X, Y, z, valid = _deproject_window(depth[::2, ::2], depth_scale, rays[::2, ::2], cfg, coarse)
+    X, Y, z, valid = _deproject_window(depth[::2, ::2], depth_scale, rays[:, ::2, ::2], cfg, coarse)
     if not valid.any():
         raise TrackingFailure("no depth data near the previous hand position")
-    px, py, pz = (np.float32(c) for c in prev_m)
-    d2 = (X - px) ** 2 + (Y - py) ** 2 + (z - pz) ** 2
+    prev32 = np.asarray(prev_m, np.float32)
+    d2 = _dist2(X, Y, z, prev32)
     d2[~valid] = np.inf
     k = _closest_on_surface(d2, z, valid)
     if d2.flat[k] > cfg.search_radius_m**2:
@@ -175,12 +187,12 @@ def locate_hand(
     # 2. the region window: just big enough for the region's sphere around the seed
     bounds = _window(intr, us, vs, cfg.region_radius_m, float(z.flat[k]))
     X, Y, z, valid = _deproject_window(depth, depth_scale, rays, cfg, bounds)
-    d2 = (X - px) ** 2 + (Y - py) ** 2 + (z - pz) ** 2
+    d2 = _dist2(X, Y, z, prev32)
     d2[~valid] = np.inf
     k = _closest_on_surface(d2, z, valid)
     sx, sy, sz = X.flat[k], Y.flat[k], z.flat[k]
 
-    ds2 = (X - sx) ** 2 + (Y - sy) ** 2 + (z - sz) ** 2
+    ds2 = _dist2(X, Y, z, (sx, sy, sz))
     region = valid & (ds2 < cfg.region_radius_m**2)
     zr = z[region]
     if len(zr) < cfg.min_region_points:

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, ray_table, within
-from otpviz.tracking.body import BodyStatus
+from otpviz.geometry import CameraMount, Intrinsics, column_medians, deproject_pixel, ray_table, within
+from otpviz.tracking.body import BodyStatus, grid_blobs
 from otpviz.tracking.hand import depth_to_meters
 from otpviz.types import HANDS, Frame
 
@@ -175,16 +175,9 @@ class DepthInitializer(Initializer):
         pixel."""
         k = self._k(frame.intrinsics)
         z = depth_to_meters(frame.depth[::k, ::k], frame.depth_scale)
-        robot = self._robot_rays(frame.intrinsics) * z[..., None] + np.asarray(self.mount.position_m, np.float32)
         vol = self.volume
-        inside = (z > 0) & within(robot[..., 0], vol.x_m) & within(robot[..., 1], vol.y_m) & within(
-            robot[..., 2], vol.z_m
-        )
-        # cut the mask at depth discontinuities so touching-in-the-image surfaces separate
-        jump = np.zeros_like(inside)
-        jump[:, 1:] |= np.abs(np.diff(z, axis=1)) > self.edge_m
-        jump[1:, :] |= np.abs(np.diff(z, axis=0)) > self.edge_m
-        n, labels, stats, _ = cv2.connectedComponentsWithStats((inside & ~jump).astype(np.uint8), connectivity=4)
+        n, labels, stats, robot = grid_blobs(z, self._robot_rays(frame.intrinsics), self.mount.position_m,
+                                             (vol.x_m, vol.y_m, vol.z_m), self.edge_m)
         if n <= 1:
             raise InitError("no person in view: nothing inside the interaction volume")
         areas = stats[1:, cv2.CC_STAT_AREA]
@@ -205,7 +198,7 @@ class DepthInitializer(Initializer):
         return max(1, int(round(self.stride * intr.width / 424)))
 
     def _robot_rays(self, intr) -> np.ndarray:
-        """(H/k, W/k, 3) robot-frame direction of each stride-th pixel's ray, scaled so that
+        """(3, H/k, W/k) robot-frame direction of each stride-th pixel's ray, scaled so that
         depth z (m) along it is the robot-frame offset from the camera (one matmul per camera)."""
         if self._rays_for != intr:
             k = self._k(intr)
@@ -223,7 +216,8 @@ class DepthInitializer(Initializer):
         band = pts[within(pts[:, 2], self.chest_band_m)]
         if len(band) < 10:
             return None
-        return np.array([np.median(band[:, 0]), np.median(band[:, 1]) + 0.1, np.median(band[:, 2])])
+        x, y, z = column_medians(band)
+        return np.array([x, y + 0.1, z])
 
     def detect(self, frame: Frame, body=None) -> np.ndarray:
         if _usable(body):
