@@ -187,11 +187,13 @@ def test_viewer_renders_boxes_turning_green(headless_viewer, export_rrd, tmp_pat
 
 
 def test_interrupted_replay_leaves_a_valid_rrd(tmp_path):
+    from otpviz.viz.rrd_file import partial_path
+
     out = tmp_path / "cut.rrd"
     proc = subprocess.Popen([sys.executable, "-m", "otpviz", "replay", str(BUNDLED), "--realtime", "--save", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     # frames arrive at real time (3 s): interrupt once the first ones are in the file
-    partial = out.with_name(f".{out.name}.partial")  # written under this name until the run ends
+    partial = partial_path(out)  # written under this name until the run ends
     wait_until(lambda: partial.exists() and partial.stat().st_size > 2_000_000, 120, "the replay to write 2 MB")
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)

@@ -26,6 +26,7 @@ from otpviz.session import build_session, run
 from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
 from otpviz.viz.blueprint import default_blueprint
 from otpviz.viz.rerun_sink import RerunSink
+from otpviz.viz.rrd_file import saved_rrd
 
 log = logging.getLogger(__name__)
 
@@ -103,9 +104,7 @@ def export(
     the frames done so far are kept in a valid file. Writes to a temporary name first, so an
     existing ``out`` is only replaced by a complete (or cleanly interrupted) export.
     ``progress()``, called once the recording has been checked, gives the per-frame callback."""
-    tmp = out.with_name(f".{out.name}.partial")
     rec = new_recording(recording.stem)
-    rec.save(str(tmp), default_blueprint=default_blueprint([c.name for c in configs]))
     frames, interrupted, report = 0, False, []
 
     def on_frame(n: int) -> None:
@@ -115,18 +114,12 @@ def export(
             report[0](n)
 
     try:
-        process_recording(recording, rec, configs, on_progress=on_frame,
-                          on_start=None if progress is None else lambda: report.append(progress()),
-                          window_s=window_s, every=every)
+        with saved_rrd(rec, out, default_blueprint([c.name for c in configs])):
+            process_recording(recording, rec, configs, on_progress=on_frame,
+                              on_start=None if progress is None else lambda: report.append(progress()),
+                              window_s=window_s, every=every)
     except KeyboardInterrupt:
         interrupted = True
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
-    rec.flush()
-    rec.disconnect()  # writes the footer: the file is complete
-    tmp.replace(out)
     return frames, interrupted
 
 
@@ -204,37 +197,31 @@ def view(run_into: Callable[[rr.RecordingStream], int], configs: list[PredictorC
     frames done, and then KeyboardInterrupt goes on up. The viewer process is stopped on every
     exit path but one: a native viewer window stays open once its run is complete."""
     rec = new_recording(name)
-    proc = None
     blueprint = default_blueprint([c.name for c in configs])
-    tmp = None if save is None else save.with_name(f".{save.name}.partial")
-    if tmp is not None:
-        rec.save(str(tmp), default_blueprint=blueprint)
-    else:
-        proc, url, web_url = start_viewer(web)
+    if save is not None:
+        try:
+            with saved_rrd(rec, save, blueprint):
+                n = run_into(rec)
+        except KeyboardInterrupt:
+            echo(f"wrote {save} (interrupted)")
+            raise
+        echo(f"wrote {save} ({n} frames)")
+        return
+    proc, url, web_url = start_viewer(web)
+    done = False
+    try:
         rec.connect_grpc(url, default_blueprint=blueprint)
         if web_url:
             echo(f"web viewer: {web_url}  (Ctrl-C to stop)")
-    done = False
-    try:
-        interrupted = False
         try:
-            n = run_into(rec)
-        except KeyboardInterrupt:
-            n, interrupted = None, True
-        rec.flush()
-        rec.disconnect()
-        if tmp is not None:
-            tmp.replace(save)
-            echo(f"wrote {save}" + (" (interrupted)" if n is None else f" ({n} frames)"))
-        if interrupted:
-            raise KeyboardInterrupt
-        if proc is not None and web:
+            run_into(rec)
+        finally:
+            rec.flush()
+            rec.disconnect()
+        if web:
             echo("done; the web viewer keeps serving until Ctrl-C")
             proc.wait()
         done = True
     finally:
-        if proc is not None and (web or not done):
+        if web or not done:
             stop_viewer(proc)
-        if tmp is not None and tmp.exists():  # a failed run: nothing is left behind
-            rec.disconnect()
-            tmp.unlink(missing_ok=True)

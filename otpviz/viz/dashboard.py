@@ -22,21 +22,20 @@ import rerun.blueprint as rrb
 from otpviz.evaluation.metrics import FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
 from otpviz.evaluation.runner import EvalResult
 from otpviz.viz.rerun_sink import BOXES
+from otpviz.viz.rrd_file import saved_rrd
 
 
 DASHBOARD_APP = "otpviz-eval"
 
 
 def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
-    """Write the dashboard of ``result`` to ``path`` (an .rrd with its blueprint), under a
-    temporary name renamed when complete."""
+    """Write the dashboard of ``result`` to ``path`` (an .rrd with its blueprint, see
+    :func:`saved_rrd`)."""
     parts = {c: rr.escape_entity_path_part(c) for c in result.configs}
     # its own application: the viewer keeps one blueprint per application, and a session's
     # recording opened after a dashboard would otherwise show the dashboard's layout
     rec = rr.RecordingStream(DASHBOARD_APP, recording_id=f"otpviz-eval-{title}")
-    tmp = path.with_name(f".{path.name}.partial")
-    rec.save(str(tmp), default_blueprint=dashboard_blueprint(list(parts.values()), result.tracking is not None))
-    try:
+    with saved_rrd(rec, path, dashboard_blueprint(list(parts.values()), result.tracking is not None)):
         for name, part in parts.items():
             scores = result.scores[name]
             _movement(rec, part, scores)
@@ -46,11 +45,6 @@ def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
         if result.tracking is not None:
             rec.log("tracking", rr.TextDocument(tracking_markdown(result.tracking), media_type=rr.MediaType.MARKDOWN),
                     static=True)
-        rec.flush()
-        rec.disconnect()  # writes the footer
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)  # left only by a failed run
 
 
 def _movement(rec, part: str, scores) -> None:
