@@ -7,11 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, ray_table
+from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, project, ray_table
 from otpviz.sources import body as B
 from otpviz.sources.synthetic import DEPTH_SCALE, NoiseModel, Renderer, body_mesh, hand_center, hand_visible
 from otpviz.tracking.body import BodyStatus, BodyTracker, block_min_depth, grid_blobs
-from otpviz.tracking.init import DepthInitializer
+from otpviz.tracking.init import STEREO_BASELINE_M, DepthInitializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.types import Frame, TrackStatus
 
@@ -167,6 +167,42 @@ def test_a_hand_reaching_into_view_from_a_cut_torso_stays_tracked():
     for (_, obs), j in zip(out, poses):
         assert obs.status is not TrackStatus.LOST, obs.reason
         assert np.linalg.norm(obs.position_robot - hand_center(j)) < 0.04
+
+
+def test_a_hand_stays_tracked_when_only_its_arm_is_in_view():
+    """A person stepping out of the view to the right, reaching into it: once the blob in view
+    is too small for a person (the torso has left), the arm is still part of one, and the hand
+    stays tracked until it leaves the view too."""
+    poses = [standing(x=x, y=1.2, facing=(0.0, -1.0), hand=(x - 0.55, 0.75, 1.1)) for x in np.linspace(0.8, 1.5, 12)]
+    arm_only = 0
+    for (est, obs), (_, clean), j in zip(track(poses), frames_of(poses), poses):
+        if hand_visible(SMALL, MOUNT, clean, hand_center(j), NoiseModel().max_range_m) and "largest blob" in est.reason:
+            arm_only += 1
+            assert est.status is BodyStatus.LOST and est.in_view
+            assert obs.status is TrackStatus.TRACKING, obs.reason
+            assert np.linalg.norm(obs.position_robot - hand_center(j)) < 0.04
+    assert arm_only >= 1
+
+
+def test_an_arm_running_into_the_left_no_depth_band_is_not_tracked():
+    """The hand reaching sideways into the D435's no-depth band at the image's left: tracked
+    while clear of it; once in it, lost, instead of the tracker sliding up the forearm that
+    is still in view (it used to, 10-20 cm from the hand)."""
+    poses = [standing(x=-0.3, y=1.25, facing=(0.0, -1.0), hand=(x, 1.0, 1.15)) for x in np.linspace(-0.55, -0.9, 12)]
+    lost_reasons = set()
+    for (_, obs), j in zip(track(poses), poses):
+        hand = MOUNT.to_camera(hand_center(j))
+        u, _ = project(SMALL, hand)
+        clear_px = u - SMALL.fx * STEREO_BASELINE_M / hand[2]  # from the band's edge
+        if obs.status is TrackStatus.LOST:
+            lost_reasons.add(obs.reason.split(":")[0])
+        else:
+            assert np.linalg.norm(obs.position_robot - hand_center(j)) < 0.06
+        if clear_px > SMALL.fx * 0.10 / hand[2]:
+            assert obs.status is not TrackStatus.LOST, obs.reason
+        elif clear_px < 0:
+            assert obs.status is TrackStatus.LOST
+    assert any("no-depth band" in r for r in lost_reasons), lost_reasons
 
 
 def test_a_limb_cut_by_the_image_border_is_not_taken_for_the_hand():

@@ -47,6 +47,10 @@ class BodyConfig:
     grid_width_px: int = 106  # the coarse grid is about this wide (stride 4 at 424x240, 6 at 640x480)
     edge_m: float = 0.6  # a depth jump larger than this between grid neighbours separates blobs
     min_area_m2: float = 0.08  # a person's blob covers at least this much (a head and shoulders)
+    #: a blob this big is part of a person in view (a hand and forearm: some 0.03 m²). Dev
+    #: renders, seed 0: visible frames lost 3.05 -> 2.64 % with a tracked hand kept there,
+    #: 2.62 % with 0.005 m², 2.70 % with 0.02 m²
+    min_part_m2: float = 0.01
     max_jump_m: float = 0.6  # the tracked blob's chest lies this close to the prediction
     #: "height" is the 99th percentile of the person's heights (the top of the head, less its
     #: noisy edge); the BODY_34 joints as shares of it, measured on dev renders:
@@ -66,7 +70,8 @@ class BodyConfig:
     def __post_init__(self) -> None:
         ok = (
             self.x_m[0] < self.x_m[1] and self.y_m[0] < self.y_m[1] and 0.0 <= self.z_m[0] < self.z_m[1]
-            and 16 <= self.grid_width_px <= 4096 and 0.01 <= self.edge_m <= 5.0 and 0.0 < self.min_area_m2 < 5.0
+            and 16 <= self.grid_width_px <= 4096 and 0.01 <= self.edge_m <= 5.0
+            and 0.0 < self.min_part_m2 <= self.min_area_m2 < 5.0
             and 0.05 <= self.max_jump_m <= 5.0 and 0.3 < self.chest_ratio < 1.0 and 0.0 < self.band[0] < self.band[1] < 1.0
             and 0.0 <= self.torso_depth_m <= 0.5 and 0.5 <= self.default_height_m <= 2.5 and self.velocity_window_s > 0
         )
@@ -94,7 +99,7 @@ class BodyEstimate:
     depth: np.ndarray | None = field(default=None, repr=False)  # (H/stride, W/stride) camera z, m
     processing_ms: float = 0.0
     reason: str = ""
-    in_view: bool = False  # a person is in view, even where their torso is cut and not tracked
+    in_view: bool = False  # a person is in view, even where their torso is cut, or only an arm is, and not tracked
 
     @property
     def right(self) -> np.ndarray | None:
@@ -145,6 +150,8 @@ class BodyTracker:
         area = np.bincount(labels.ravel(), weights=(z * z).ravel(), minlength=n) * (k * k / (intr.fx * intr.fy))
         big = [j for j in range(1, n) if area[j] >= cfg.min_area_m2]
         if not big:
+            # an arm reaching in from a person beside the view is not a person, but it is in view
+            lost.in_view = bool(area[1:].max() >= cfg.min_part_m2)
             return self._lose(lost, f"no person in view: the largest blob covers {area[1:].max():.3f} m²")
         track_v = self._velocity()  # of the track so far: once a frame, it is all Python
         label = self._pick(big, labels, pts, track_v)

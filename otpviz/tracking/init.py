@@ -79,6 +79,11 @@ class Initializer:
         """The tracked hand's shoulder (camera frame, m) on a tracked body, or None."""
         return None
 
+    def cut_by_border(self, position_cam: np.ndarray, region_cam: np.ndarray, body, intr: Intrinsics) -> str:
+        """Why a tracked hand region (camera-frame points) is an arm cut by the image's border,
+        its hand beyond it ("" if it is not)."""
+        return ""
+
     def begin(self, frame: Frame, body=None) -> InitJob:
         job = InitJob(frame)
         try:
@@ -329,6 +334,29 @@ class DepthInitializer(Initializer):
             return None
         return self.mount.to_camera(body.right_shoulder if self.hand == "right" else body.left_shoulder)
 
+    def cut_by_border(self, position_cam: np.ndarray, region_cam: np.ndarray, body, intr: Intrinsics) -> str:
+        """On a tracked body: the arm's end in view (the region's point farthest from the
+        shoulder) lies at the D435's no-depth band at the image's left, and the point tracked
+        lies within STUMP_REACH_M of the shoulder, so it is the forearm and the hand is in the
+        band, out of sight. The other borders are left alone: stumps there lie mostly outside
+        the last second before the transfer (dev renders, seed 2, replayed from per-frame
+        figures: the rule at every border, at 0.4 m, lost 9.6 % of all frames instead of 7.7 %
+        and left the last second's p95 at 8.7 cm instead of 7.9)."""
+        if not _usable(body) or len(region_cam) == 0:
+            return ""
+        shoulders = [body.right_shoulder if s == "right" else body.left_shoulder for s in self._sides()]
+        p = self.mount.to_robot(position_cam)
+        reach, shoulder = min((float(np.linalg.norm(p - s)), s) for s in shoulders)
+        if reach >= STUMP_REACH_M:
+            return ""
+        # the arm's end in view: the region's point farthest from the shoulder
+        end = region_cam[int(np.argmax(np.sum((region_cam - self.mount.to_camera(shoulder)) ** 2, axis=1)))]
+        z = max(float(end[2]), 0.1)
+        if intr.ppx + intr.fx * float(end[0]) / z - intr.fx * STEREO_BASELINE_M / z >= BAND_MARGIN_PX:
+            return ""
+        return (f"the {self.hand} arm runs into the image's left no-depth band {reach:.2f} m from the shoulder: "
+                "the hand is in the band, out of sight")
+
     def implausible(self, position_cam: np.ndarray, body) -> str:
         """Why a tracked hand (camera frame) cannot be the hand of the tracked body ("" if it
         can): out of the arm's reach, inside the torso or the legs, or below the hanging hand.
@@ -429,6 +457,9 @@ class AsyncInitializer(Initializer):
     def arm_root(self, body=None) -> np.ndarray | None:
         return self.inner.arm_root(body)
 
+    def cut_by_border(self, position_cam: np.ndarray, region_cam: np.ndarray, body, intr: Intrinsics) -> str:
+        return self.inner.cut_by_border(position_cam, region_cam, body, intr)
+
     def begin(self, frame: Frame, body=None) -> InitJob:
         job = InitJob(frame)
 
@@ -473,6 +504,14 @@ STEREO_BASELINE_M = 0.05
 #: renders, seeds 0 / 1: the last second's p95 10.1 -> 7.3 cm and 11.6 -> 7.7 cm; 6 cm gave 7.9
 #: and 8.8, 15 cm the same as 10 cm)
 CUT_RADIUS_M = 0.10
+#: an arm's end this close to the left no-depth band's edge (px) lies at the band
+BAND_MARGIN_PX = 2.0
+#: a tracked point at the no-depth band nearer its shoulder than this is a forearm whose hand is
+#: in the band (dev skeletons: the hand's centre lies 0.46 m or more from the shoulder in 95 % of
+#: frames; the estimated shoulder is off by -5 / +8 cm, 5th / 95th percentile). Dev renders,
+#: seeds 0 / 2: the last second's p95 7.4 -> 6.8 cm and 9.5 -> 7.6 cm, visible frames lost
+#: +0.1 points; 0.4 m won half as much, 0.6 m cost three times the visible frames
+STUMP_REACH_M = 0.5
 
 
 def _at_border(body, intr: Intrinsics) -> np.ndarray:

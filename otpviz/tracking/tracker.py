@@ -210,7 +210,8 @@ class HandTracker:
                 raise TrackingFailure(f"hand jumped {jump:.2f} m in {dt * 1000:.0f} ms ({jump / dt:.1f} m/s)")
         except TrackingFailure as exc:
             return self._lost(frame, started, str(exc))
-        why = self._leaving_view(frame, est.position)
+        why = self._leaving_view(frame, est.position) or self.initializer.cut_by_border(
+            est.position, est.region, self._body, frame.intrinsics)
         if why:
             return self._lost(frame, started, why)
         why = self.initializer.implausible(est.position, self._body)
