@@ -194,3 +194,19 @@ def test_a_walker_is_walking_and_a_person_who_stops_to_reach_is_standing():
     ends = [s.t for s in steps if s.phase is Phase.ENDED]
     assert ends and ends[0] > sc.reach_start_s + 0.5  # not ended while slowing down to stop
     assert np.linalg.norm(final(steps) - stander.reference_otp) < 0.10
+
+
+def test_an_arm_swinging_as_a_person_walks_past_far_away_is_no_reach():
+    """A person walking across 2.4 m from the robot (not towards it) swings the arm forwards as
+    fast as a reach. The reach model took that for a reach and ended the prediction there, long
+    before the person came near (a dev render: 0.2 s after the start, 3 s before the transfer)."""
+    from otpviz.evaluation.datasets import Motion
+
+    t = np.arange(0.0, 1.5, 1.0 / 30.0)
+    robot = np.array([0.0, 0.0, 1.13])
+    chest = np.column_stack([-0.6 + 0.8 * t, np.full_like(t, 2.4), np.full_like(t, 1.25)])
+    swing = 0.2 * np.sin(2 * np.pi * t / 1.0)  # +-0.2 m along y, up to 1.3 m/s towards the robot
+    hand = chest + np.column_stack([np.full_like(t, 0.15), swing, np.full_like(t, -0.3)])
+    m = Motion("walk_past", t, hand, robot, chest[0], np.array([0.0, 1.2, 1.1]), 5.0, chest=chest)
+    steps = run(m)
+    assert all(s.phase is Phase.IDLE and s.ts is None for s in steps)

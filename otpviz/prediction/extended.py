@@ -85,7 +85,7 @@ class ExtendedConfig:
     max_rejected: int = 3  # more snaps in a row than this: the point really moved
     min_approach_mps: float = 0.2  # below this the person is treated as standing ...
     walking_window_s: float = 0.3  # ... measured over this span
-    start_distance_m: float = 2.0  # predictions start when the chest is this close (or a reach starts)
+    start_distance_m: float = 2.0  # predictions, and standing reaches, start when the chest is this close
     # the end of a walking person's reach, all while the hand is within end_near_robot_m of the robot:
     end_near_robot_m: float = 1.1
     end_fast_mps: float = 0.8  # the hand closed in on the predicted point faster than this ...
@@ -191,7 +191,7 @@ class ExtendedPredictor:
         walking = self._approach(c, self.recent_body.velocity()) >= self.config.min_approach_mps
         events: list[Event] = []
         near = float(np.linalg.norm(c[:2] - self.robot[:2])) < self.config.start_distance_m
-        if self.started is None and (near or self.t0 is not None):
+        if self.started is None and near:
             self.started = t
             events.append(Event.INTENT)
         if walking:
@@ -253,7 +253,9 @@ class ExtendedPredictor:
             toward = float(v_rel[:2] @ u)
             ext = [float(h[1][:2] @ u) for h in self.rel_history if h[0] >= t - cfg.onset_extension_window_s]
             reaching = toward > cfg.onset_speed_mps and ext[-1] - min(ext) > cfg.onset_extension_m
-            self.onset_run = self.onset_run + 1 if (reaching and len(self.rel.samples) >= 3) else 0
+            # farther away it is an arm swinging as the person walks past, not a reach to the robot
+            near = float(np.linalg.norm(c[:2] - self.robot[:2])) < cfg.start_distance_m
+            self.onset_run = self.onset_run + 1 if (reaching and near and len(self.rel.samples) >= 3) else 0
             if self.onset_run >= cfg.onset_frames:
                 self._start_reach(t, u)
                 events.append(Event.DYNAMIC_USABLE)

@@ -510,7 +510,8 @@ BAND_MARGIN_PX = 2.0
 #: in the band (dev skeletons: the hand's centre lies 0.46 m or more from the shoulder in 95 % of
 #: frames; the estimated shoulder is off by -5 / +8 cm, 5th / 95th percentile). Dev renders,
 #: seeds 0 / 2: the last second's p95 7.4 -> 6.8 cm and 9.5 -> 7.6 cm, visible frames lost
-#: +0.1 points; 0.4 m won half as much, 0.6 m cost three times the visible frames
+#: +0.1 points; replayed from per-frame figures, 0.4 m won about half as much and 0.6 m cost
+#: four to ten times the visible frames
 STUMP_REACH_M = 0.5
 
 
