@@ -83,7 +83,7 @@ def test_block_min_depth_equals_the_minimum_over_each_block(h, w, k, seed):
 
 def test_grid_points_are_the_deprojected_pixels_in_the_robot_frame():
     z = np.random.default_rng(0).uniform(0.5, 3.0, (SMALL.height, SMALL.width)).astype(np.float32)
-    _, _, _, pts = grid_blobs(z, MOUNT.robot_rays(ray_table(SMALL)), MOUNT.position_m, ((-9, 9),) * 3, 0.5)
+    _, _, pts = grid_blobs(z, MOUNT.robot_rays(ray_table(SMALL)), MOUNT.position_m, ((-9, 9),) * 3, 0.5)
     for u, v in ((0, 0), (211, 120), (423, 239)):
         expected = MOUNT.to_robot(deproject_pixel(SMALL, u, v, float(z[v, u])))
         np.testing.assert_allclose(pts[v, u], expected, atol=1e-5)

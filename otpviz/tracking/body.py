@@ -142,7 +142,7 @@ class BodyTracker:
         cfg = self.config
         k = self.stride(intr)
         z = block_min_depth(depth, depth_scale, k)
-        n, labels, stats, pts = grid_blobs(z, self._robot_rays(intr), self._origin, (cfg.x_m, cfg.y_m, cfg.z_m), cfg.edge_m)
+        n, labels, pts = grid_blobs(z, self._robot_rays(intr), self._origin, (cfg.x_m, cfg.y_m, cfg.z_m), cfg.edge_m)
         lost = BodyEstimate(t=t, status=BodyStatus.LOST, stride=k, points=pts, depth=z)
         if n <= 1:
             return self._lose(lost, "no person in view: nothing inside the interaction volume")
@@ -159,9 +159,7 @@ class BodyTracker:
             return self._lose(lost, "the tracked person left: no blob near where they were going")
         mask = labels == label
         body = pts[mask]
-        x0, y0, w, h = (int(stats[label, c]) for c in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
-        head_cut = y0 == 0
-        if not head_cut:
+        if not mask[0].any():  # the head is in view
             zs = body[:, 2]
             self._heights.append(float(np.partition(zs, int(0.99 * (len(zs) - 1)))[int(0.99 * (len(zs) - 1))]))
             self._height = statistics.median(self._heights)  # np.median on a deque costs 20x more
@@ -179,7 +177,7 @@ class BodyTracker:
                 band &= ~arm
         est = BodyEstimate(t=t, status=BodyStatus.TRACKED, height_m=height, stride=k, mask=mask, points=pts, depth=z,
                            in_view=True)
-        cut_side = x0 == 0 or x0 + w >= mask.shape[1]
+        cut_side = bool(mask[:, 0].any() or mask[:, -1].any())
         cut = band.sum() < 8 or (cut_side and self._torso_cut(mask, pts, height))
         if cut:
             # what is in view of a cut torso lies to one side of its axis: predict, and with no
@@ -286,8 +284,8 @@ class BodyTracker:
 
 
 def grid_blobs(z: np.ndarray, ray_planes: np.ndarray, origin: np.ndarray, box, edge_m: float):
-    """The blobs of a depth grid: (n, labels, stats) of OpenCV's 4-connected components, and
-    the grid's robot-frame points (H, W, 3). ``z``: camera depth (m, 0 = none) along the rays
+    """The blobs of a depth grid: (n, labels) of OpenCV's 4-connected components, and the
+    grid's robot-frame points (H, W, 3). ``z``: camera depth (m, 0 = none) along the rays
     ``ray_planes`` (:meth:`CameraMount.robot_rays`) from ``origin`` (the camera, robot frame);
     ``box``: the x, y, z ranges (m, robot frame) where the blobs lie. Neighbours more than
     ``edge_m`` apart in depth are cut apart, so surfaces touching in the image separate."""
@@ -298,8 +296,9 @@ def grid_blobs(z: np.ndarray, ray_planes: np.ndarray, origin: np.ndarray, box, e
     jump = np.zeros_like(inside)
     jump[:, 1:] |= np.abs(np.diff(z, axis=1)) > edge_m
     jump[1:, :] |= np.abs(np.diff(z, axis=0)) > edge_m
-    n, labels, stats, _ = cv2.connectedComponentsWithStats((inside & ~jump).view(np.uint8), connectivity=4)
-    return n, labels, stats, np.stack(planes, axis=-1)
+    # without stats: they cost twice the labelling
+    n, labels = cv2.connectedComponents((inside & ~jump).view(np.uint8), connectivity=4)
+    return n, labels, np.stack(planes, axis=-1)
 
 
 def _near_segment(pts: np.ndarray, a: np.ndarray, b: np.ndarray, radius_m: float) -> np.ndarray:

@@ -181,11 +181,11 @@ class DepthInitializer(Initializer):
         k = self._k(frame.intrinsics)
         z = depth_to_meters(frame.depth[::k, ::k], frame.depth_scale)
         vol = self.volume
-        n, labels, stats, robot = grid_blobs(z, self._robot_rays(frame.intrinsics), self.mount.position_m,
-                                             (vol.x_m, vol.y_m, vol.z_m), self.edge_m)
+        n, labels, robot = grid_blobs(z, self._robot_rays(frame.intrinsics), self.mount.position_m,
+                                      (vol.x_m, vol.y_m, vol.z_m), self.edge_m)
         if n <= 1:
             raise InitError("no person in view: nothing inside the interaction volume")
-        areas = stats[1:, cv2.CC_STAT_AREA]
+        areas = np.bincount(labels.ravel(), minlength=n)[1:]
         if areas.max() * k * k < self.min_blob_px:
             raise InitError(f"no person in view: largest blob has {areas.max() * k * k} px")
         # of the big blobs, the person is the tallest: a table top can have more pixels
@@ -384,7 +384,7 @@ class DepthInitializer(Initializer):
         # beside the body only below the chest (shoulders stick out sideways too)
         sticks_out = mask & (((np.abs(side) > self.lateral_m) & (h < self.chest_band_m[0])) | forward)
         # an arm is small: a table or a chair joined to the person sticks out more than any arm
-        n, labels, _, _ = cv2.connectedComponentsWithStats(sticks_out.view(np.uint8), connectivity=8)
+        n, labels = cv2.connectedComponents(sticks_out.view(np.uint8), connectivity=8)
         intr = frame.intrinsics
         k = self._k(intr)
         area_m2 = np.bincount(labels.ravel(), weights=(z * z).ravel(), minlength=n) * (k * k / (intr.fx * intr.fy))
