@@ -344,9 +344,10 @@ class DepthInitializer(Initializer):
         and left the last second's p95 at 8.7 cm instead of 7.9)."""
         if not _usable(body) or len(region_cam) == 0:
             return ""
-        shoulders = [body.right_shoulder if s == "right" else body.left_shoulder for s in self._sides()]
         p = self.mount.to_robot(position_cam)
-        reach, shoulder = min((float(np.linalg.norm(p - s)), s) for s in shoulders)
+        shoulder = min((body.right_shoulder if s == "right" else body.left_shoulder for s in self._sides()),
+                       key=lambda sh: float(np.linalg.norm(p - sh)))
+        reach = float(np.linalg.norm(p - shoulder))
         if reach >= STUMP_REACH_M:
             return ""
         # the arm's end in view: the region's point farthest from the shoulder
