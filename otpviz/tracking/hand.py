@@ -164,28 +164,28 @@ def locate_hand(
     uv = project(intr, prev_m)
     if uv is None:
         raise TrackingFailure("previous hand position is behind the camera")
-    search = _window(intr, uv[0], uv[1], cfg.search_radius_m, max(float(prev_m[2]), cfg.min_depth_m))
+    z_prev = max(float(prev_m[2]), cfg.min_depth_m)
+    search = _window(intr, uv[0], uv[1], cfg.search_radius_m, z_prev)
     if search[0] >= search[1] or search[2] >= search[3]:
         raise TrackingFailure("previous hand position projects outside the image")
 
     # 1. seed: the point closest to x_prev, searched on every other pixel of the search window
-    #    and refined in the region window (the closest point moves by at most a pixel or two)
+    #    and refined in the region window (the closest point moves by at most a pixel or two).
+    #    Near x_prev first: a point found within NEAR_FOUND_M there has nothing nearer outside
+    #    that window, and the whole search window costs ten times as much
     rays = ray_planes(intr)
-    coarse = _halve(search)
-    X, Y, z, valid = _deproject_window(depth[::2, ::2], depth_scale, rays[:, ::2, ::2], cfg, coarse)
-    if not valid.any():
-        raise TrackingFailure("no depth data near the previous hand position")
     prev32 = np.asarray(prev_m, np.float32)
-    d2 = _dist2(X, Y, z, prev32)
-    d2[~valid] = np.inf
-    k = _closest_on_surface(d2, z, valid)
-    if d2.flat[k] > cfg.search_radius_m**2:
+    seed = _coarse_closest(depth, depth_scale, rays, cfg, _window(intr, uv[0], uv[1], NEAR_SEARCH_M, z_prev), prev32)
+    if seed is None or seed[0] > NEAR_FOUND_M**2:
+        seed = _coarse_closest(depth, depth_scale, rays, cfg, search, prev32)
+        if seed is None:
+            raise TrackingFailure("no depth data near the previous hand position")
+    d2_seed, us, vs, z_seed = seed
+    if d2_seed > cfg.search_radius_m**2:
         raise TrackingFailure(f"no point within {cfg.search_radius_m:.2f} m of the previous hand position")
-    ks, kt = divmod(k, X.shape[1])
-    us, vs = 2 * (coarse[0] + kt), 2 * (coarse[2] + ks)
 
     # 2. the region window: just big enough for the region's sphere around the seed
-    bounds = _window(intr, us, vs, cfg.region_radius_m, float(z.flat[k]))
+    bounds = _window(intr, us, vs, cfg.region_radius_m, z_seed)
     X, Y, z, valid = _deproject_window(depth, depth_scale, rays, cfg, bounds)
     d2 = _dist2(X, Y, z, prev32)
     d2[~valid] = np.inf
@@ -233,6 +233,27 @@ def locate_hand(
         region=np.column_stack([xr, yr, zr]),
         boundary=np.column_stack([X[boundary], Y[boundary], z[boundary]]),
     )
+
+
+#: the seed is searched within this of x_prev first (m), and taken from there when it lies within
+#: NEAR_FOUND_M: a point that near projects inside that window from 0.3 m on, even at the image's edge
+NEAR_SEARCH_M, NEAR_FOUND_M = 0.10, 0.04
+
+
+def _coarse_closest(depth, depth_scale, rays, cfg, bounds, p32):
+    """(squared distance, u, v, depth) of the surface point closest to ``p32`` on every other
+    pixel of the window ``bounds`` (full-resolution pixels), or None with no depth there."""
+    coarse = _halve(bounds)
+    if coarse[0] >= coarse[1] or coarse[2] >= coarse[3]:
+        return None
+    X, Y, z, valid = _deproject_window(depth[::2, ::2], depth_scale, rays[:, ::2, ::2], cfg, coarse)
+    if not valid.any():
+        return None
+    d2 = _dist2(X, Y, z, p32)
+    d2[~valid] = np.inf
+    k = _closest_on_surface(d2, z, valid)
+    ks, kt = divmod(k, X.shape[1])
+    return float(d2.flat[k]), 2 * (coarse[0] + kt), 2 * (coarse[2] + ks), float(z.flat[k])
 
 
 def _closest_on_surface(d2: np.ndarray, z: np.ndarray, valid: np.ndarray, tries: int = 8) -> int:
