@@ -47,6 +47,35 @@ def test_fast_path_finds_hand_center(intr, k):
     assert np.all(np.linalg.norm(est.region - est.seed, axis=1) < TrackerConfig().region_radius_m)
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from(range(len(POSES))), st.floats(-0.12, 0.12), st.floats(-0.12, 0.12), st.floats(-0.12, 0.12),
+       st.sampled_from(["VGA", "SMALL"]))
+def test_the_near_first_seed_search_finds_what_the_whole_window_finds(k, dx, dy, dz, res):
+    """The seed is searched near the guess first; taken from there, it is the one the whole
+    search window gives, wherever the guess lies within 20 cm of the hand. (With a 1 cm near window taken up to 30 cm
+    away, this fails.)"""
+    import otpviz.tracking.hand as H
+
+    intr = VGA if res == "VGA" else SMALL
+    depth, guess = units(POSES[k], intr), POSES[k] + [dx, dy, dz]
+
+    def seed_and_hand():
+        try:
+            est = locate_hand(depth, DEPTH_SCALE, intr, guess, TrackerConfig())
+            return est.seed.tolist(), est.position.tolist()
+        except H.TrackingFailure as exc:
+            return str(exc)
+
+    near = seed_and_hand()
+    found = H.NEAR_FOUND_M
+    try:
+        H.NEAR_FOUND_M = 0.0  # nothing is near enough: always the whole window
+        whole = seed_and_hand()
+    finally:
+        H.NEAR_FOUND_M = found
+    assert near == whole
+
+
 @pytest.mark.parametrize("k", range(len(POSES)))
 def test_fast_and_reference_paths_agree(k):
     hand = POSES[k]
