@@ -197,7 +197,7 @@ class ExtendedPredictor:
         if walking:
             prior, weight, dynamic, integrated = self._walking_step(hand, c, v_c, events)
         else:
-            self._track_reach(t, c, v_rel, speed_rel, events)
+            self._track_reach(t, c, v_rel, speed_rel, near, events)
             prior, weight, dynamic, integrated = self._standing_step(t, c, v_c, rel, events)
         if self.phase is not Phase.ENDED:
             self.phase = Phase.BLENDING if self.t0 is not None else Phase.FIXATION
@@ -245,16 +245,16 @@ class ExtendedPredictor:
             events.append(Event.END_TIME)
         return prior, 0.0, None, integrated
 
-    def _track_reach(self, t, c, v_rel, speed_rel, events) -> None:
-        """A standing person's reach: its onset (t_0), then its relative speed peak (t_f)."""
+    def _track_reach(self, t, c, v_rel, speed_rel, near, events) -> None:
+        """A standing person's reach: its onset (t_0), then its relative speed peak (t_f). ``near``:
+        the chest is within ``start_distance_m`` of the robot; farther away the hand swinging as
+        the person walks past is not a reach to the robot."""
         cfg = self.config
         u, _ = self._frame(c)
         if self.t0 is None:
             toward = float(v_rel[:2] @ u)
             ext = [float(h[1][:2] @ u) for h in self.rel_history if h[0] >= t - cfg.onset_extension_window_s]
             reaching = toward > cfg.onset_speed_mps and ext[-1] - min(ext) > cfg.onset_extension_m
-            # farther away it is an arm swinging as the person walks past, not a reach to the robot
-            near = float(np.linalg.norm(c[:2] - self.robot[:2])) < cfg.start_distance_m
             self.onset_run = self.onset_run + 1 if (reaching and near and len(self.rel.samples) >= 3) else 0
             if self.onset_run >= cfg.onset_frames:
                 self._start_reach(t, u)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from otpviz.geometry import CameraMount, Intrinsics, column_medians, deproject_pixel, ray_table, within
+from otpviz.geometry import CameraMount, Intrinsics, column_medians, deproject_pixel, project, ray_table, within
 from otpviz.tracking.body import BodyStatus, grid_blobs
 from otpviz.tracking.hand import depth_to_meters
 from otpviz.types import HANDS, Frame
@@ -318,7 +318,7 @@ class DepthInitializer(Initializer):
         lateral = rel @ body.right * (1.0 if side == "right" else -1.0)
         ahead = rel[:, :2] @ body.heading
         radius = np.hypot(rel[:, 0], rel[:, 1])
-        shoulder = body.right_shoulder if side == "right" else body.left_shoulder
+        shoulder = _shoulder(body, side)
         d = np.linalg.norm(pts - shoulder, axis=1)
         # reaching across the body: in front of the chest, not out at the other side
         across = across & (ahead > 0.3 - slack_m) & (rel[:, 2] > -0.3 - slack_m) & (lateral > -0.25 - slack_m)
@@ -332,7 +332,7 @@ class DepthInitializer(Initializer):
         tracked as the paper does."""
         if not _usable(body) or self.hand == "any" or body.standing:
             return None
-        return self.mount.to_camera(body.right_shoulder if self.hand == "right" else body.left_shoulder)
+        return self.mount.to_camera(_shoulder(body, self.hand))
 
     def cut_by_border(self, position_cam: np.ndarray, region_cam: np.ndarray, body, intr: Intrinsics) -> str:
         """On a tracked body: the arm's end in view (the region's point farthest from the
@@ -345,15 +345,14 @@ class DepthInitializer(Initializer):
         if not _usable(body) or len(region_cam) == 0:
             return ""
         p = self.mount.to_robot(position_cam)
-        shoulder = min((body.right_shoulder if s == "right" else body.left_shoulder for s in self._sides()),
-                       key=lambda sh: float(np.linalg.norm(p - sh)))
+        shoulder = min((_shoulder(body, s) for s in self._sides()), key=lambda sh: float(np.linalg.norm(p - sh)))
         reach = float(np.linalg.norm(p - shoulder))
         if reach >= STUMP_REACH_M:
             return ""
         # the arm's end in view: the region's point farthest from the shoulder
         end = region_cam[int(np.argmax(np.sum((region_cam - self.mount.to_camera(shoulder)) ** 2, axis=1)))]
-        z = max(float(end[2]), 0.1)
-        if intr.ppx + intr.fx * float(end[0]) / z - intr.fx * STEREO_BASELINE_M / z >= BAND_MARGIN_PX:
+        uv = project(intr, end)
+        if uv is None or uv[0] - _left_band_px(intr, float(end[2])) >= BAND_MARGIN_PX:
             return ""
         return (f"the {self.hand} arm runs into the image's left no-depth band {reach:.2f} m from the shoulder: "
                 "the hand is in the band, out of sight")
@@ -516,12 +515,23 @@ BAND_MARGIN_PX = 2.0
 STUMP_REACH_M = 0.5
 
 
+def _left_band_px(intr: Intrinsics, z_m):
+    """The width (px) of the no-depth band at the depth image's left for surfaces at camera depth
+    ``z_m`` (m, a scalar or an array; nearer than 0.1 m counts as 0.1 m)."""
+    return intr.fx * STEREO_BASELINE_M / np.maximum(z_m, 0.1)
+
+
+def _shoulder(body, side: str) -> np.ndarray:
+    """The tracked body's shoulder on ``side`` ("right" or "left"), robot frame."""
+    return body.right_shoulder if side == "right" else body.left_shoulder
+
+
 def _at_border(body, intr: Intrinsics) -> np.ndarray:
     """(H/k, W/k) bool: grid cells on the border of what the depth image can show, within a cell:
     its four sides, and on the left the no-depth band at each cell's depth."""
     z = body.depth
     cols = np.arange(z.shape[1], dtype=np.float32) * body.stride
-    border = cols[None, :] <= intr.fx * STEREO_BASELINE_M / np.maximum(z, 0.1) + 1.5 * body.stride
+    border = cols[None, :] <= _left_band_px(intr, z) + 1.5 * body.stride
     border[:, -2:] = True
     border[:2, :] = True
     border[-2:, :] = True
