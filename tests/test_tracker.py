@@ -1,5 +1,6 @@
 """The hand tracker on analytic depth scenes (exact ray casting through a pinhole)."""
 
+import math
 import threading
 import time
 
@@ -74,6 +75,25 @@ def test_the_near_first_seed_search_finds_what_the_whole_window_finds(k, dx, dy,
     finally:
         H.NEAR_FOUND_M = found
     assert near == whole
+
+
+@pytest.mark.parametrize("z_m", [0.45, 0.6, 0.9])
+def test_a_close_hand_is_located_on_every_few_pixels_as_on_every_pixel(z_m):
+    """A close hand's window is worked on every s-th pixel, s = ceil(2 fx r / z / span): the
+    hand is where every pixel puts it, from about s² times fewer points."""
+    from otpviz.tracking.hand import region_step
+
+    cfg, every = TrackerConfig(), TrackerConfig(max_region_span_px=0)
+    hand = np.array([0.1, 0.05, z_m])
+    depth, guess = units(hand, VGA), hand + [0.02, 0.01, -0.03]
+    stepped, full = (locate_hand(depth, DEPTH_SCALE, VGA, guess, c) for c in (cfg, every))
+    z_seed = float(stepped.seed[2])  # the step is set at the seed's depth
+    step = region_step(VGA, cfg, z_seed)
+    assert step == math.ceil(2 * VGA.fx * cfg.region_radius_m / z_seed / cfg.max_region_span_px) >= 2
+    assert region_step(VGA, every, z_seed) == 1
+    assert np.linalg.norm(stepped.position - hand) < 0.01
+    assert np.linalg.norm(stepped.position - full.position) < 0.01
+    assert 0.5 < len(full.region) / len(stepped.region) / step**2 < 2.0
 
 
 @pytest.mark.parametrize("k", range(len(POSES)))

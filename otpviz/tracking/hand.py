@@ -8,8 +8,9 @@ addition: x_approx also favours points far from where the region's sphere cuts t
 (``extremity_weight``), because the paper's hand is the end of the arm.
 
 The fast path works in a pixel window around the projection of x_prev and never builds the
-full cloud: crop, deproject the window, sphere mask, boundary by erosion of the mask, boundary
-counts by a box filter in the image, mean shift in 3D. :func:`locate_hand_reference` does the
+full cloud: crop (every s-th pixel of a close hand's window, ``max_region_span_px``), deproject the
+window, sphere mask, boundary by erosion of the mask, boundary counts by a box filter in the image,
+mean shift in 3D. :func:`locate_hand_reference` does the
 same on the full cloud with open3d's boundary points: slow, for checking the fast path.
 """
 
@@ -58,6 +59,12 @@ class TrackerConfig:
     #: with the person's torso leaving the view, a hand this close to the image's edge (pixels)
     #: is taken for gone
     edge_margin_px: int = 8
+    #: the region's window is worked on every s-th pixel, s the smallest step at which the
+    #: region's sphere spans at most this many pixels: a hand at 0.5 m from a 640x480 camera
+    #: covers 50 000 pixels, and 5 000 locate it as well (0 = every pixel). Dev renders, seeds
+    #: 0-3 at 424x240 and 60 motions at 640x480: every tracking figure within 0.1 points or
+    #: 0.15 cm of every pixel's; locate_hand at 640x480 0.53 -> 0.38 ms median, 0.70 -> 0.38 mean
+    max_region_span_px: int = 96
 
     def __post_init__(self) -> None:
         checks = {
@@ -74,6 +81,7 @@ class TrackerConfig:
             "extremity_weight": 0.0 <= self.extremity_weight <= 10.0,
             "shoulder_weight": 0.0 <= self.shoulder_weight <= 10.0,
             "edge_margin_px": 0 <= self.edge_margin_px <= 1000,
+            "max_region_span_px": self.max_region_span_px == 0 or 16 <= self.max_region_span_px <= 10000,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -135,12 +143,21 @@ def _window(intr: Intrinsics, u: float, v: float, radius_m: float, z_m: float):
     return max(u - half, 0), min(u + half + 1, intr.width), max(v - half, 0), min(v + half + 1, intr.height)
 
 
-def _deproject_window(depth, depth_scale, rays, cfg, bounds):
-    """X, Y, Z (m) and validity of the pixels in ``bounds``; ``rays`` from :func:`ray_planes`."""
+def _deproject_window(depth, depth_scale, rays, cfg, bounds, step=1):
+    """X, Y, Z (m) and validity of every ``step``-th pixel in ``bounds``; ``rays`` from
+    :func:`ray_planes`."""
     u0, u1, v0, v1 = bounds
-    z = depth_to_meters(depth[v0:v1, u0:u1], depth_scale)
+    z = depth_to_meters(depth[v0:v1:step, u0:u1:step], depth_scale)
     valid = (z > cfg.min_depth_m) & (z < cfg.max_depth_m)
-    return rays[0, v0:v1, u0:u1] * z, rays[1, v0:v1, u0:u1] * z, z, valid
+    return rays[0, v0:v1:step, u0:u1:step] * z, rays[1, v0:v1:step, u0:u1:step] * z, z, valid
+
+
+def region_step(intr: Intrinsics, cfg: TrackerConfig, z_m: float) -> int:
+    """The pixel step of the region's window for a seed at depth ``z_m`` (m)."""
+    if cfg.max_region_span_px == 0:
+        return 1
+    span_px = 2.0 * max(intr.fx, intr.fy) * cfg.region_radius_m / z_m
+    return max(1, math.ceil(span_px / cfg.max_region_span_px))
 
 
 def _dist2(X: np.ndarray, Y: np.ndarray, Z: np.ndarray, p) -> np.ndarray:
@@ -186,7 +203,8 @@ def locate_hand(
 
     # 2. the region window: just big enough for the region's sphere around the seed
     bounds = _window(intr, us, vs, cfg.region_radius_m, z_seed)
-    X, Y, z, valid = _deproject_window(depth, depth_scale, rays, cfg, bounds)
+    step = region_step(intr, cfg, z_seed)
+    X, Y, z, valid = _deproject_window(depth, depth_scale, rays, cfg, bounds, step)
     d2 = _dist2(X, Y, z, prev32)
     d2[~valid] = np.inf
     k = _closest_on_surface(d2, z, valid)
@@ -195,9 +213,9 @@ def locate_hand(
     ds2 = _dist2(X, Y, z, (sx, sy, sz))
     region = valid & (ds2 < cfg.region_radius_m**2)
     zr = z[region]
-    if len(zr) < cfg.min_region_points:
-        raise TrackingFailure(f"hand region has only {len(zr)} points")
-    fill = float(zr @ zr) / (intr.fx * intr.fy) / (math.pi * cfg.region_radius_m**2)
+    if len(zr) * step**2 < cfg.min_region_points:
+        raise TrackingFailure(f"hand region has only {len(zr) * step**2} points")
+    fill = float(zr @ zr) * step**2 / (intr.fx * intr.fy) / (math.pi * cfg.region_radius_m**2)
     if fill > cfg.max_region_fill:
         raise TrackingFailure(f"hand region fills {fill:.0%} of its sphere: a flat surface, not a hand")
 
@@ -210,7 +228,7 @@ def locate_hand(
     cut = region & (cv2.dilate(beyond.view(np.uint8), _KERNEL3) > 0)
     # 4. x_approx: most boundary pixels within d_ms (a box of that size in the image), and far
     #    from the cut
-    r_px = max(1, int(round(intr.fx * cfg.d_ms_m / float(sz))))
+    r_px = max(1, int(round(intr.fx * cfg.d_ms_m / (float(sz) * step))))
     counts = cv2.boxFilter(boundary.view(np.uint8), cv2.CV_32F, (2 * r_px + 1, 2 * r_px + 1), normalize=False)
     candidates = np.flatnonzero(region & (ds2 < cfg.approx_search_m**2))  # the seed is one
     score = counts.ravel()[candidates]
