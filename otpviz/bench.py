@@ -35,7 +35,8 @@ def predictor_update_ms(motions: list[Motion], config_name: str = "paper") -> di
             pred.update(t, x, c)
             times.append(clock() - t_start)
     arr = np.array(times) / 1e6
-    return {"predictor_update_ms_median": float(np.median(arr)), "predictor_update_ms_p95": float(np.percentile(arr, 95))}
+    key = "predictor_update_ms" if config_name == "paper" else f"predictor_{config_name}_ms"
+    return {f"{key}_median": float(np.median(arr)), f"{key}_p95": float(np.percentile(arr, 95))}
 
 
 def eval_throughput(motions: list[Motion]) -> dict[str, float]:
@@ -231,6 +232,11 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
     echo(
         f"  predictor update (paper): median {out['predictor_update_ms_median']:.4f} ms, "
         f"p95 {out['predictor_update_ms_p95']:.4f} ms   (target <= 0.05 ms)"
+    )
+    out.update(predictor_update_ms(motions, "learned"))
+    echo(
+        f"  predictor update (learned): median {out['predictor_learned_ms_median']:.4f} ms, "
+        f"p95 {out['predictor_learned_ms_p95']:.4f} ms   (target <= 0.1 ms, <= 0.5 ms)"
     )
     out.update(eval_throughput(motions))
     echo(

@@ -17,7 +17,7 @@ def test_list_configs(otpviz):
     proc = otpviz("eval", "--list-configs")
     assert proc.returncode == 0
     lines = proc.stdout.strip().splitlines()
-    assert len(lines) == 9 and lines[-1].startswith("extended")
+    assert len(lines) == 10 and lines[-2].startswith("extended") and lines[-1].startswith("learned")
     assert lines[0].startswith("fix+lin+tf (= paper)")
     assert all(len(line.split(None, 1)) == 2 for line in lines)
 
@@ -28,9 +28,9 @@ def test_eval_writes_json_and_csv_and_refuses_to_overwrite(motions, tmp_path, ot
     assert proc.returncode == 0, proc.stderr
     assert "fix+lin+tf" in proc.stdout and "base" in proc.stdout and "3 motions" in proc.stdout
     data = json.loads(out_json.read_text())
-    assert data["n_motions"] == 3 and len(data["configs"]) == 9
+    assert data["n_motions"] == 3 and len(data["configs"]) == 10
     rows = out_csv.read_text().strip().splitlines()
-    assert len(rows) == 1 + 3 * 9
+    assert len(rows) == 1 + 3 * 10
     before = out_json.read_text()
     proc = otpviz("eval", motions, "--json", out_json)
     one_line_error(proc, str(out_json), "--force")

@@ -10,10 +10,12 @@ from otpviz.prediction.configs import CONFIGS, make_predictor, resolve_configs
 from otpviz.types import Phase
 
 EXT = CONFIGS["extended"]
+#: ``learned`` is ``extended`` with another walking prior: what holds for one holds for both
+BOTH = pytest.mark.parametrize("cfg", ["extended", "learned"])
 
 
-def run(motion, hand=None, t=None):
-    pred = make_predictor(EXT, motion.robot_position, motion.human_position)
+def run(motion, hand=None, t=None, cfg="extended"):
+    pred = make_predictor(CONFIGS[cfg], motion.robot_position, motion.human_position)
     hand = motion.hand if hand is None else hand
     t = motion.t if t is None else t
     idx = [int(np.argmin(np.abs(motion.t - ti))) for ti in t]
@@ -39,13 +41,14 @@ def test_converges_to_the_true_end_point_of_a_minimum_jerk_reach(duration):
     assert np.linalg.norm(steps[k].integrated - m.reference_otp) < 0.1
 
 
-def test_causal():
+@BOTH
+def test_causal(cfg):
     m = static_handover_set(1, seed=5)[0]
-    full = run(m)
+    full = run(m, cfg=cfg)
     k = len(m.t) // 2
     other = m.hand.copy()
     other[k:] += [0.3, -0.2, 0.1]  # a different future
-    prefix = run(m, hand=other)
+    prefix = run(m, hand=other, cfg=cfg)
     for a, b in zip(full[:k], prefix[:k]):
         assert a.phase == b.phase and a.t0 == b.t0 and a.tf == b.tf
         if a.integrated is None:
@@ -54,27 +57,30 @@ def test_causal():
             np.testing.assert_array_equal(a.integrated, b.integrated)
 
 
-def test_robust_to_a_tracking_snap():
+@BOTH
+def test_robust_to_a_tracking_snap(cfg):
     m = exact_reach()
     hand = m.hand.copy()
     k = int(np.searchsorted(m.t, m.meta["reach_onset_time"] + 0.3))
     hand[k : k + 2] += [0.0, 0.5, 0.0]  # the keypoint snaps 0.5 m away for 2 frames
-    snapped = run(m, hand=hand)
+    snapped = run(m, hand=hand, cfg=cfg)
     assert np.linalg.norm(final(snapped) - m.reference_otp) < 0.02
     assert max(np.linalg.norm(s.integrated - m.reference_otp) for s in snapped if s.integrated is not None) < 0.35
 
 
-def test_robust_to_a_dropped_frame():
+@BOTH
+def test_robust_to_a_dropped_frame(cfg):
     m = exact_reach()
     keep = np.ones(len(m.t), bool)
     keep[int(np.searchsorted(m.t, m.meta["reach_onset_time"] + 0.4))] = False
-    steps = run(m, hand=m.hand[keep], t=m.t[keep])
+    steps = run(m, hand=m.hand[keep], t=m.t[keep], cfg=cfg)
     assert np.linalg.norm(final(steps) - m.reference_otp) < 0.015
 
 
-def test_bad_observations_raise():
+@BOTH
+def test_bad_observations_raise(cfg):
     m = exact_reach()
-    pred = make_predictor(EXT, m.robot_position, m.human_position)
+    pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
     pred.update(0.0, m.hand[0], m.chest[0])
     with pytest.raises(ValueError, match="finite"):
         pred.update(0.1, [np.nan, 0, 0])
@@ -82,9 +88,10 @@ def test_bad_observations_raise():
         pred.update(0.0, m.hand[0])
 
 
-def test_at_least_as_good_as_the_paper_in_the_papers_setting():
+@BOTH
+def test_at_least_as_good_as_the_paper_in_the_papers_setting(cfg):
     """Standing people, minimum-jerk-like reaches of 1.24 +- 0.28 s: every figure of the eval."""
-    result = evaluate(static_handover_set(80, seed=21), resolve_configs(["extended", "paper"])).to_json()["configs"]
+    result = evaluate(static_handover_set(80, seed=21), resolve_configs([cfg, "paper"])).to_json()["configs"]
 
     def flat(d, pre=""):
         out = {}
@@ -92,7 +99,7 @@ def test_at_least_as_good_as_the_paper_in_the_papers_setting():
             out.update(flat(v, f"{pre}{k}.") if isinstance(v, dict) else {pre + k: v})
         return out
 
-    ext, paper = flat(result["extended"]), flat(result["paper"])
+    ext, paper = flat(result[cfg]), flat(result["paper"])
     for key, value in ext.items():
         if value is None or paper[key] is None:
             continue
@@ -121,9 +128,10 @@ def walking_take(stop_at_s=1.9, fps=30.0):
     return Motion("walking", t, hand, robot, chest[0], otp, stop_at_s, chest=chest)
 
 
-def test_a_walking_take_ends_where_the_hand_stops():
+@BOTH
+def test_a_walking_take_ends_where_the_hand_stops(cfg):
     m = walking_take()
-    steps = run(m)
+    steps = run(m, cfg=cfg)
     ended = next(k for k, s in enumerate(steps) if s.phase is Phase.ENDED)
     assert abs(m.t[ended] - m.transfer_time) <= 0.1  # within 3 frames of the stop
     assert np.linalg.norm(steps[-1].integrated - m.reference_otp) < 0.03

@@ -12,6 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+from otpviz.prediction.configs import CONFIGS
 from conftest import BUNDLED, ENV, _free_port, wait_until, write_motions
 
 
@@ -59,7 +61,7 @@ def test_one_worker_two_workers_and_a_scheduler_give_identical_figures(otpviz, m
         assert proc.returncode == 0, proc.stderr
     one = figures(tmp_path / "one.json")
     assert one == figures(tmp_path / "two.json") == figures(tmp_path / "cluster.json")
-    assert len(one[1]) == 60 * 9
+    assert len(one[1]) == 60 * len(CONFIGS)
 
 
 def test_a_corrupt_recording_among_good_ones_is_named_and_the_rest_scored(otpviz, tmp_path):

@@ -48,7 +48,7 @@ def test_dynamic_otp_equals_true_end_point_after_first_frame():
     np.testing.assert_allclose(steps[-1].integrated, xf, atol=1e-9)
 
 
-PAPER_NAMES = [n for n in CONFIGS if n != "extended"]
+PAPER_NAMES = [n for n in CONFIGS if n not in ("extended", "learned")]
 
 
 @pytest.mark.parametrize("name", PAPER_NAMES)
@@ -227,7 +227,7 @@ def test_absurd_parameters_are_rejected(field, value):
 
 
 def test_eight_named_configs_and_alias():
-    assert list(CONFIGS) == ["fix+lin+tf", "fix+lin", "fix+tf", "fix", "lin+tf", "lin", "tf", "base", "extended"]
+    assert list(CONFIGS) == ["fix+lin+tf", "fix+lin", "fix+tf", "fix", "lin+tf", "lin", "tf", "base", "extended", "learned"]
     paper_eight = [c for c in CONFIGS.values() if isinstance(c, PredictorConfig)]
     flags = {(c.initial_fixation, c.linear_weights, c.end_time_update) for c in paper_eight}
     assert len(paper_eight) == 8 and len(flags) == 8

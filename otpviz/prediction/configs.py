@@ -7,6 +7,7 @@ import math
 from dataclasses import replace
 
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor
+from otpviz.prediction.learned import LearnedConfig, LearnedPredictor
 from otpviz.prediction.otp import OTPPredictor, PredictorConfig
 
 
@@ -49,7 +50,7 @@ ALIASES = {"paper": "fix+lin+tf"}
 
 
 #: Every configuration by name, in the order tables list them: the paper's eight, then ours.
-CONFIGS: dict[str, PredictorConfig | ExtendedConfig] = {**PAPER_CONFIGS, "extended": ExtendedConfig()}
+CONFIGS: dict[str, PredictorConfig | ExtendedConfig] = {**PAPER_CONFIGS, "extended": ExtendedConfig(), "learned": LearnedConfig()}
 
 
 def resolve_configs(names: list[str] | None) -> list[PredictorConfig | ExtendedConfig]:
@@ -109,6 +110,8 @@ def _parse(default, value: str, raw: str, field: str):
             return value.lower() in ("true", "1")
         if isinstance(default, int):
             return int(value)
+        if isinstance(default, str):
+            return value
         if isinstance(default, tuple):
             return tuple(float(v) for v in value.split("/"))
         out = float(value)
@@ -127,6 +130,8 @@ def describe_configs() -> list[str]:
 
 def make_predictor(config, robot_position, human_position):
     """A fresh predictor for one reach; every predictor has ``update(t, hand, body=None)``."""
+    if isinstance(config, LearnedConfig):
+        return LearnedPredictor(config, robot_position, human_position)
     if isinstance(config, ExtendedConfig):
         return ExtendedPredictor(config, robot_position, human_position)
     return OTPPredictor(config, robot_position, human_position)

@@ -238,12 +238,16 @@ class ExtendedPredictor:
         """(prior, weight, dynamic, integrated) for a walking person: the linear prior, and the
         hand itself once the end test fires. The reach model is for standing people."""
         self.t0, self.peak_done, self.onset_run, self.reach_chest = None, False, 0, None
-        prior = self.robot + walking_features(self.robot, c, v_c, hand) @ np.asarray(self.config.walking_weights)
+        prior = self._walking_prior(hand, c, v_c)
         integrated = prior
         if self.started is not None and self._walking_end(hand, prior):
             self.phase, integrated = Phase.ENDED, hand.copy()
             events.append(Event.END_TIME)
         return prior, 0.0, None, integrated
+
+    def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
+        """The OTP a walking person's reach heads for (robot frame, m): the linear prior."""
+        return self.robot + walking_features(self.robot, c, v_c, hand) @ np.asarray(self.config.walking_weights)
 
     def _track_reach(self, t, c, v_rel, speed_rel, near, events) -> None:
         """A standing person's reach: its onset (t_0), then its relative speed peak (t_f). ``near``:

@@ -1,0 +1,193 @@
+"""Train the MLP of ``learned`` (otpviz/prediction/learned_weights.npz) on dev motions 0-249.
+
+    .venv/bin/python docs/fit_learned.py [DATASET] [--out F.npz]
+
+Targets: OTP - hand at every frame of the last TRAIN_WINDOW_S before the transfer of the valid dev
+motions 0-249 (250-299 stay held out), features computed as the predictor computes them
+(:class:`ReachFeatures`, frame by frame). Plain numpy: two tanh layers of HIDDEN, Adam on the mean
+squared error with an L2 penalty, float64, a fixed seed, so the same data give the same weights.
+Prints and stores in the weights file (``provenance``) the 5-fold cross-validated figures on
+0-249 (folds by motion) and the figures on 250-299.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from otpviz.evaluation.datasets import find_motion_files, load_motion
+from otpviz.evaluation.metrics import summarize
+from otpviz.evaluation.runner import evaluate
+from otpviz.prediction.learned import FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, Mlp, ReachFeatures
+
+TRAIN_WINDOW_S = 1.5
+HIDDEN = 16
+EPOCHS = 150
+BATCH = 256
+LEARNING_RATE = 2e-3
+L2 = 1e-4
+SEED = 0
+MEMBERS = 5  # the ensemble's size
+NOISY_COPIES = 4
+HAND_NOISE_M = 0.015
+CHEST_DRIFT_M, CHEST_DRIFT_S, CHEST_NOISE_M = 0.04, 0.5, 0.01
+LOST_SHARE = 0.07
+HELD_OUT_FROM = 250  # dev motions with this index or more are never trained on
+FOLDS = 5
+
+
+def motion_index(motion) -> int:
+    return int(motion.name.rsplit("_", 1)[1])
+
+
+def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray]:
+    """(features, OTP - hand) over the training window of each motion, and of NOISY_COPIES copies
+    of it with depth tracking's errors simulated (:func:`tracking_noise`)."""
+    rng = np.random.default_rng(seed)
+    xs, ys = [], []
+    for m in motions:
+        for copy in range(1 + NOISY_COPIES):
+            hand, chest, keep = (m.hand, m.chest, np.ones(len(m.t), bool)) if copy == 0 else tracking_noise(m, rng)
+            feats = ReachFeatures()
+            for k in np.flatnonzero(keep):
+                t = float(m.t[k])
+                feats.add(t, hand[k], chest[k])
+                if m.transfer_time - TRAIN_WINDOW_S <= t <= m.transfer_time:
+                    xs.append(feats.vector(m.robot_position))
+                    ys.append(m.reference_otp - hand[k])
+    return np.array(xs), np.array(ys)
+
+
+def tracking_noise(m, rng: np.random.Generator):
+    """(hand, chest, frames kept) of motion ``m`` as the depth pipeline sees it, roughly: white
+    noise on the hand, a slowly wandering offset plus white noise on the chest, frames lost."""
+    n = len(m.t)
+    hand = m.hand + rng.normal(0.0, HAND_NOISE_M, (n, 3))
+    dt = float(np.median(np.diff(m.t))) if n > 1 else 1 / 30
+    a = np.exp(-dt / CHEST_DRIFT_S)
+    drift = np.zeros((n, 3))
+    drift[0] = rng.normal(0.0, CHEST_DRIFT_M, 3)
+    for k in range(1, n):
+        drift[k] = a * drift[k - 1] + np.sqrt(1 - a * a) * rng.normal(0.0, CHEST_DRIFT_M, 3)
+    chest = m.chest + drift + rng.normal(0.0, CHEST_NOISE_M, (n, 3))
+    return hand, chest, rng.random(n) >= LOST_SHARE
+
+
+def train(x: np.ndarray, y: np.ndarray, seed: int = SEED) -> Mlp:
+    """An ensemble of MEMBERS MLPs fitted to ``y = mlp(x)``, member j from seed ``seed + j``
+    (its initial weights and batch order)."""
+    mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+    members = [_train_one((x - mean) / scale, y, np.random.default_rng(seed + j)) for j in range(MEMBERS)]
+    layers = tuple((np.stack([m[i] for m in members]), np.stack([m[i + 1] for m in members])) for i in range(0, len(members[0]), 2))
+    return Mlp(mean, scale, layers)
+
+
+def _train_one(xn: np.ndarray, y: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
+    """[W1, b1, W2, b2, W3, b3] of one MLP, by Adam on the mean squared error."""
+    sizes = (xn.shape[1], HIDDEN, HIDDEN, y.shape[1])
+    params = []
+    for k, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        gain = 0.1 if k == len(sizes) - 2 else 1.0  # a small output layer: start near "the hand is the OTP"
+        params += [rng.normal(0.0, gain / np.sqrt(n_in), (n_in, n_out)), np.zeros(n_out)]
+    m1 = [np.zeros_like(p) for p in params]
+    m2 = [np.zeros_like(p) for p in params]
+    step = 0
+    for _ in range(EPOCHS):
+        order = rng.permutation(len(xn))
+        for s in range(0, len(order), BATCH):
+            b = order[s : s + BATCH]
+            grads = _gradients(params, xn[b], y[b])
+            step += 1
+            for i, (p, g) in enumerate(zip(params, grads)):
+                if i % 2 == 0:
+                    g = g + L2 * p
+                m1[i] = 0.9 * m1[i] + 0.1 * g
+                m2[i] = 0.999 * m2[i] + 0.001 * g * g
+                p -= LEARNING_RATE * (m1[i] / (1 - 0.9**step)) / (np.sqrt(m2[i] / (1 - 0.999**step)) + 1e-8)
+    return params
+
+
+def _gradients(params, x, y):
+    w1, b1, w2, b2, w3, b3 = params
+    a1 = np.tanh(x @ w1 + b1)
+    a2 = np.tanh(a1 @ w2 + b2)
+    g = 2.0 * (a2 @ w3 + b3 - y) / len(x)
+    d2 = (g @ w3.T) * (1 - a2**2)
+    d1 = (d2 @ w2.T) * (1 - a1**2)
+    return [x.T @ d1, d1.sum(0), a1.T @ d2, d2.sum(0), a2.T @ g, g.sum(0)]
+
+
+def scores(mlp: Mlp, motions, workdir: Path) -> list:
+    """Each motion's protocol score for ``learned`` with these weights."""
+    path = workdir / f"weights_{len(list(workdir.iterdir()))}.npz"  # a new file each time: weights are cached by file
+    mlp.save(path, {})
+    cfg = replace(LearnedConfig(), weights_file=str(path))
+    return evaluate(motions, [cfg]).scores[cfg.name]
+
+
+def headline(motion_scores: list) -> dict:
+    """The issue's target lines, in % (convergence: of the movement, median over motions)."""
+    f = summarize(motion_scores)
+    pct = lambda v: None if v is None else round(100 * v, 1)  # noqa: E731
+    return {
+        "lead_0.5s_10/15cm": [pct(f["lead"]["0.5"]["in_10cm"]), pct(f["lead"]["0.5"]["in_15cm"])],
+        "lead_0.2s_10/15cm": [pct(f["lead"]["0.2"]["in_10cm"]), pct(f["lead"]["0.2"]["in_15cm"])],
+        "end_10/15cm": [pct(f["end_10cm"]), pct(f["end_15cm"])],
+        "coarse_box_all": pct(f["coarse_box"]["all"]),
+        "convergence_15cm_median": pct(f["convergence_15cm_median"]),
+    }
+
+
+def fit(folder: Path) -> tuple[Mlp, dict]:
+    """The shipped MLP (trained on all of 0-249) and its provenance."""
+    motions = [load_motion(p) for p in find_motion_files([folder])]
+    motions = [m for m in motions if m.valid and m.chest is not None]
+    dev = [m for m in motions if motion_index(m) < HELD_OUT_FROM]
+    held_out = [m for m in motions if motion_index(m) >= HELD_OUT_FROM]
+    order = np.random.default_rng(SEED).permutation(len(dev))
+    folds = np.array_split(order, FOLDS)
+    with tempfile.TemporaryDirectory() as tmp:
+        cv_scores = []  # every motion of 0-249, scored by the model that did not see it
+        for k, fold in enumerate(folds):
+            test = set(fold.tolist())
+            mlp = train(*samples([m for i, m in enumerate(dev) if i not in test]), seed=SEED + 100 * (k + 1))
+            cv_scores += scores(mlp, [dev[i] for i in sorted(test)], Path(tmp))
+        mlp = train(*samples(dev), seed=SEED)
+        held = headline(scores(mlp, held_out, Path(tmp)))
+    cv = headline(cv_scores)
+    prov = {
+        "data": f"{folder.name}: {len(dev)} valid motions with index < {HELD_OUT_FROM} trained on, "
+                f"{len(held_out)} from {HELD_OUT_FROM} on held out",
+        "split": f"{FOLDS}-fold cross-validation by motion on the trained ones (permutation seed {SEED})",
+        "seed": SEED,
+        "model": f"{MEMBERS} MLPs {len(FEATURE_NAMES)}-{HIDDEN}-{HIDDEN}-3 averaged, tanh; Adam lr {LEARNING_RATE}, L2 {L2}, "
+                 f"{EPOCHS} epochs of batches of {BATCH}; targets OTP - hand over the last {TRAIN_WINDOW_S} s",
+        "features": list(FEATURE_NAMES),
+        "cv_0-249": cv,
+        "held_out_250-299": held,
+        "numpy": np.__version__,
+    }
+    return mlp, prov
+
+
+def main(argv: list[str]) -> None:
+    args = list(argv)
+    out = LEARNED_WEIGHTS
+    if "--out" in args:
+        i = args.index("--out")
+        out = Path(args[i + 1])
+        del args[i : i + 2]
+    folder = Path(args[0]) if args else Path(__file__).resolve().parents[2] / "shared/datasets/dynamic-handover/dev"
+    mlp, prov = fit(folder)
+    mlp.save(out, prov)
+    print(f"wrote {out}")
+    print(f"5-fold CV on 0-{HELD_OUT_FROM - 1}: {prov['cv_0-249']}")
+    print(f"held out {HELD_OUT_FROM}-299: {prov['held_out_250-299']}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

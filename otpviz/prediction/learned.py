@@ -1,0 +1,163 @@
+"""``learned``: ``extended`` whose walking prior is half a small MLP trained on dev motions.
+
+What the MLP sees is only what the depth pipeline gives a predictor: the hand and the chest, with
+their recent history (:class:`ReachFeatures`). It predicts OTP - hand; the walking prior is the
+mean of that and ``extended``'s linear prior (``mlp_share``). Everything else (walking or standing,
+the standing person's minimum-jerk reach, the end test) is ``extended``'s.
+
+Inference is numpy only; the weights are package data in ``.npz`` (no pickle), written with their
+provenance by ``docs/fit_learned.py``. Robot frame, meters and seconds throughout.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from otpviz.kinematics import least_squares_velocity
+from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
+from otpviz.prediction.otp import check_observation
+
+#: the shipped weights (docs/fit_learned.py writes them)
+LEARNED_WEIGHTS = Path(__file__).with_name("learned_weights.npz")
+#: the hand - chest offset is also taken relative to where it was this long ago (s)
+FEATURE_LAGS_S = (0.1, 0.2, 0.3, 0.5)
+HAND_VELOCITY_S = 0.1  # the hand's velocity: least-squares slope over this span
+CHEST_VELOCITY_S = 1.0  # the chest's: over about a step cycle (steps sway the chest)
+#: the features' layout, in order (names of the columns of ReachFeatures.vector)
+FEATURE_NAMES = (
+    "hand-robot x", "hand-robot y", "hand-robot z", "chest-robot x", "chest-robot y", "chest-robot z",
+    "chest vx", "chest vy", "hand-chest x", "hand-chest y", "hand-chest z",
+    *(f"hand-chest change over {lag:.1f} s {a}" for lag in FEATURE_LAGS_S for a in "xyz"),
+    "hand vx", "hand vy", "hand vz",
+)
+
+
+@dataclass(frozen=True)
+class LearnedConfig(ExtendedConfig):
+    """``extended``'s parameters, plus the MLP's weights file (empty: the shipped one)."""
+
+    name: str = "learned"
+    description: str = "extended, its walking prior half an MLP learnt on dev motions (on the hand and chest)"
+    weights_file: str = ""
+    #: the walking prior is this share of the MLP's and the rest extended's linear prior. On
+    #: dev renders (seeds 0, 2) the MLP alone got 48-49 % in the coarse box end to end (the
+    #: linear prior 61 %) and half of each 60-63 %, with the lead figures as good or better
+    mlp_share: float = 0.5
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0.0 <= self.mlp_share <= 1.0:
+            raise ValueError(f"learned config {self.name!r}: mlp_share must be in 0..1, got {self.mlp_share}")
+        if self.weights_file:
+            load_mlp(Path(self.weights_file))  # a missing or corrupt file is a one-line error here, not in a task
+
+
+@dataclass(frozen=True)
+class Mlp:
+    """An ensemble of K MLPs (tanh hidden layers, a linear output) on standardized inputs:
+    ``mlp(x)`` is their mean, ``mlp.spread(x)`` their standard deviation. Layer k's weights are
+    (K, n_in, n_out) and its biases (K, n_out)."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    layers: tuple[tuple[np.ndarray, np.ndarray], ...]
+
+    def members(self, x: np.ndarray) -> np.ndarray:
+        """(K, n_out): each member's output for one input (n_in,)."""
+        a = np.broadcast_to((x - self.mean) / self.scale, (self.layers[0][0].shape[0], len(self.mean)))
+        for w, b in self.layers[:-1]:
+            a = np.tanh(np.einsum("ki,kio->ko", a, w) + b)
+        w, b = self.layers[-1]
+        return np.einsum("ki,kio->ko", a, w) + b
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.members(x).mean(axis=0)
+
+    def save(self, path: Path, provenance: dict) -> None:
+        arrays = {f"w{k}": w for k, (w, _) in enumerate(self.layers)} | {f"b{k}": b for k, (_, b) in enumerate(self.layers)}
+        np.savez(path, mean=self.mean, scale=self.scale, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
+
+
+def load_mlp(path: Path) -> Mlp:
+    """The MLP in ``path`` (``Mlp.save``); ValueError (one line) if it is not one. Read once per
+    version of the file: every reach builds a predictor."""
+    path = Path(path).resolve()
+    try:
+        stat = path.stat()
+    except OSError as exc:
+        raise ValueError(f"{path}: not learned-predictor weights ({exc})") from None
+    return _load(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=4)
+def _load(path: str, _mtime_ns: int, _size: int) -> Mlp:
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            n = sum(1 for k in f.files if k.startswith("w"))
+            mlp = Mlp(f["mean"], f["scale"], tuple((f[f"w{k}"], f[f"b{k}"]) for k in range(n)))
+    except (OSError, KeyError, ValueError) as exc:
+        raise ValueError(f"{path}: not learned-predictor weights ({exc})") from None
+    if n < 1 or mlp.mean.shape != (len(FEATURE_NAMES),) or mlp.layers[0][0].shape[1:2] != mlp.mean.shape or mlp.layers[-1][0].shape[2] != 3:
+        raise ValueError(f"{path}: weights for {mlp.mean.shape} features, expected {len(FEATURE_NAMES)}")
+    return mlp
+
+
+def provenance(path: Path = LEARNED_WEIGHTS) -> dict:
+    """What trained the weights in ``path``: data, split, seed, figures."""
+    with np.load(path, allow_pickle=False) as f:
+        return json.loads(str(f["provenance"]))
+
+
+class ReachFeatures:
+    """The MLP's inputs, kept up to date sample by sample (causal). Samples that jump faster than
+    a hand can move are left out, as ``extended`` does."""
+
+    def __init__(self, max_speed_mps: float = 6.0, max_rejected: int = 3) -> None:
+        self.hand = _Track(max(FEATURE_LAGS_S) + 0.1, max_speed_mps, max_rejected)
+        self.chest = _Track(CHEST_VELOCITY_S, max_speed_mps, max_rejected)
+
+    def add(self, t: float, hand: np.ndarray, chest: np.ndarray) -> None:
+        self.hand.add(t, hand)
+        self.chest.add(t, chest)
+
+    def vector(self, robot: np.ndarray) -> np.ndarray:
+        """(len(FEATURE_NAMES),) features; needs one sample added."""
+        t, *h = self.hand.samples[-1]
+        h, c = np.asarray(h), self.chest.last
+        rel = h - c
+        lags = [rel - (_at(self.hand.samples, t - lag) - _at(self.chest.samples, t - lag)) for lag in FEATURE_LAGS_S]
+        recent = [s for s in self.hand.samples if s[0] >= t - HAND_VELOCITY_S - 1e-9]
+        return np.concatenate([h - robot, c - robot, least_squares_velocity(self.chest.samples)[:2], rel, *lags,
+                               least_squares_velocity(recent)])
+
+
+def _at(samples, t: float) -> np.ndarray:
+    """The latest sample at or before ``t`` (the oldest one if none is)."""
+    for s in reversed(samples):
+        if s[0] <= t + 1e-9:
+            return np.asarray(s[1:])
+    return np.asarray(samples[0][1:])
+
+
+class LearnedPredictor(ExtendedPredictor):
+    """``extended``, whose walking prior is (partly) hand + mlp(features)."""
+
+    def __init__(self, config: LearnedConfig, robot_position, human_position) -> None:
+        super().__init__(config, robot_position, human_position)
+        self.mlp = load_mlp(Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS)
+        self.features = ReachFeatures(config.max_hand_speed_mps, config.max_rejected)
+
+    def update(self, t: float, hand_position, body_position=None):
+        t_ok, hand = check_observation(t, hand_position, self.t_last)
+        self.features.add(t_ok, hand, self._chest(body_position))
+        return super().update(t, hand_position, body_position)
+
+    def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
+        share = self.config.mlp_share
+        learnt = hand + self.mlp(self.features.vector(self.robot))
+        return share * learnt + (1.0 - share) * super()._walking_prior(hand, c, v_c)

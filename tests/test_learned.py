@@ -1,0 +1,123 @@
+"""``learned``: its features, its weights file and where the weights came from. (What it shares
+with ``extended`` (causal, robust to snaps and dropped frames, the paper's setting) is tested
+for both in test_extended.py.)"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
+from otpviz.prediction.learned import FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, load_mlp, provenance
+
+
+def test_features_of_a_hand_moving_at_constant_velocity_before_a_still_chest():
+    """Closed form: hand = h0 + v t, chest fixed: the hand - chest change over a lag L is v L,
+    the hand's velocity v, the chest's 0."""
+    robot, chest, h0, v = np.array([0.0, 0.0, 1.1]), np.array([0.3, 2.0, 1.3]), np.array([0.4, 1.8, 1.0]), np.array([0.1, -1.2, 0.3])
+    feats = ReachFeatures()
+    for t in np.arange(0.0, 1.0, 1 / 30):
+        feats.add(float(t), h0 + v * t, chest)
+    x = dict(zip(FEATURE_NAMES, feats.vector(robot)))
+    h = h0 + v * t
+    np.testing.assert_allclose([x[f"hand-robot {a}"] for a in "xyz"], h - robot, atol=1e-12)
+    np.testing.assert_allclose([x[f"chest-robot {a}"] for a in "xyz"], chest - robot, atol=1e-12)
+    np.testing.assert_allclose([x["chest vx"], x["chest vy"]], 0.0, atol=1e-12)
+    np.testing.assert_allclose([x[f"hand v{a}"] for a in "xyz"], v, atol=1e-9)
+    for lag in FEATURE_LAGS_S:
+        # the sample at or before t - lag: the lag rounds down to whole frames
+        frames = int(np.floor(lag * 30 + 1e-6))
+        np.testing.assert_allclose([x[f"hand-chest change over {lag:.1f} s {a}"] for a in "xyz"], v * frames / 30, atol=1e-9)
+
+
+def test_a_snap_is_left_out_of_the_features_as_a_dropped_frame_is():
+    chest, feats, snapped = np.array([0.3, 2.0, 1.3]), ReachFeatures(), ReachFeatures()
+    for k, t in enumerate(np.arange(0.0, 1.0, 1 / 30)):
+        hand = np.array([0.4, 1.8 - 0.5 * t, 1.0])
+        if k not in (20, 21):
+            feats.add(float(t), hand, chest)
+        snapped.add(float(t), hand + ([0.0, 0.5, 0.0] if k in (20, 21) else 0.0), chest)
+    np.testing.assert_allclose(snapped.vector(np.zeros(3)), feats.vector(np.zeros(3)), atol=1e-9)
+
+
+def test_the_weights_are_package_data_without_pickles_with_their_provenance():
+    mlp = load_mlp(LEARNED_WEIGHTS)  # np.load(allow_pickle=False) inside
+    assert mlp.mean.shape == (len(FEATURE_NAMES),)
+    members = mlp.members(np.zeros(len(FEATURE_NAMES)))
+    assert members.shape[1] == 3 and members.shape[0] >= 2 and np.isfinite(members).all()
+    prov = provenance()
+    assert {"data", "split", "seed", "model", "features", "cv_0-249", "held_out_250-299"} <= set(prov)
+    assert prov["features"] == list(FEATURE_NAMES)
+    assert "learned_weights.npz" in {p.name for p in (Path(__file__).parents[1] / "otpviz" / "prediction").iterdir()}
+
+
+def test_a_bad_weights_file_is_a_one_line_error(tmp_path):
+    bad = tmp_path / "w.npz"
+    bad.write_bytes(b"not an npz")
+    with pytest.raises(ValueError, match="not learned-predictor weights") as exc:
+        load_mlp(bad)
+    assert "\n" not in str(exc.value)
+    for path in (tmp_path / "missing.npz", bad):
+        with pytest.raises(UnknownConfigError, match="not learned-predictor weights") as exc:
+            resolve_configs([f"learned:weights_file={path}"])
+        assert "\n" not in str(exc.value)
+    np.savez(bad, mean=np.zeros(3), scale=np.ones(3), w0=np.zeros((1, 3, 3)), b0=np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="features"):
+        load_mlp(bad)
+
+
+def test_other_weights_can_be_named_on_the_command_line(tmp_path):
+    mlp = load_mlp(LEARNED_WEIGHTS)
+    other = tmp_path / "other.npz"
+    zero = type(mlp)(mlp.mean, mlp.scale, tuple((w, b) for w, b in mlp.layers[:-1]) + ((mlp.layers[-1][0] * 0.0, mlp.layers[-1][1] * 0.0),))
+    zero.save(other, {"note": "predicts the hand itself"})
+    cfg = resolve_configs([f"learned:weights_file={other},mlp_share=1"])[0]
+    pred = make_predictor(cfg, np.array([0.0, 0.0, 1.1]), np.array([0.3, 2.0, 1.3]))
+    # walking at 1 m/s towards the robot: the walking prior is then the hand itself
+    for t in np.arange(0.0, 1.0, 1 / 30):
+        chest = np.array([0.3, 1.9 - 1.0 * t, 1.3])
+        step = pred.update(float(t), chest + [0.1, -0.2, -0.3], chest)
+    np.testing.assert_allclose(step.static, chest + [0.1, -0.2, -0.3], atol=1e-12)
+    assert json.loads(str(np.load(other)["provenance"]))["note"] == "predicts the hand itself"
+
+
+def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
+    """docs/fit_learned.py on dev 0-249 (the shipped model only, not its cross-validation)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs"))
+    import fit_learned as fl
+
+    from otpviz.evaluation.datasets import find_motion_files, load_motion
+
+    motions = [load_motion(f) for f in find_motion_files([dev_set])]
+    dev = [m for m in motions if m.valid and m.chest is not None and fl.motion_index(m) < fl.HELD_OUT_FROM]
+    trained = fl.train(*fl.samples(dev), seed=fl.SEED)
+    shipped = load_mlp(LEARNED_WEIGHTS)
+    np.testing.assert_allclose(trained.mean, shipped.mean, rtol=1e-9)
+    for (w, b), (w0, b0) in zip(trained.layers, shipped.layers, strict=True):
+        np.testing.assert_allclose(w, w0, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(b, b0, rtol=1e-6, atol=1e-9)
+    assert CONFIGS["learned"].weights_file == ""  # the config uses the shipped file
+
+
+def test_a_snap_and_a_dropped_frame_do_not_throw_the_walking_prior_off():
+    """A walker reaching on the fly (the MLP's case): the keypoint snapping 0.5 m away for 2
+    frames, or a frame missing, moves the prediction by little and not for long."""
+    from test_extended import run, walking_take
+
+    m = walking_take()
+    clean = run(m, cfg="learned")
+    k = int(np.searchsorted(m.t, 1.0))
+    hand = m.hand.copy()
+    hand[k : k + 2] += [0.0, 0.5, 0.0]
+    snapped = run(m, hand=hand, cfg="learned")
+    keep = np.ones(len(m.t), bool)
+    keep[k] = False
+    dropped = run(m, hand=m.hand[keep], t=m.t[keep], cfg="learned")
+    by_t = {s.t: s.integrated for s in clean}
+    for steps in (snapped, dropped):
+        assert np.linalg.norm(steps[-1].integrated - clean[-1].integrated) < 0.02
+        later = [np.linalg.norm(s.integrated - by_t[s.t]) for s in steps if s.t > m.t[k + 5] and s.integrated is not None]
+        assert later and max(later) < 0.02  # 4.6 cm with the snap not left out
+    assert np.linalg.norm(clean[-1].integrated - m.reference_otp) < 0.03
