@@ -3,11 +3,12 @@
     .venv/bin/python docs/fit_learned.py [DATASET] [--out F.npz]
 
 Targets: OTP - hand at every frame of the last TRAIN_WINDOW_S before the transfer of the valid dev
-motions 0-249 (250-299 stay held out), features computed as the predictor computes them
-(:class:`ReachFeatures`, frame by frame). Plain numpy: two tanh layers of HIDDEN, Adam on the mean
-squared error with an L2 penalty, float64, a fixed seed, so the same data give the same weights.
-Prints and stores in the weights file (``provenance``) the 5-fold cross-validated figures on
-0-249 (folds by motion) and the figures on 250-299.
+motions 0-249 (250-299 stay held out), as recorded and in NOISY_COPIES copies with depth
+tracking's errors simulated; features computed as the predictor computes them
+(:class:`ReachFeatures`, frame by frame). Plain numpy: an ensemble of MEMBERS networks of two tanh
+layers of HIDDEN, Adam on the mean squared error with an L2 penalty, float64, fixed seeds, so the
+same data give the same weights. Prints and stores in the weights file (``provenance``) the
+5-fold cross-validated figures of ``learned`` on 0-249 (folds by motion) and its figures on 250-299.
 """
 
 from __future__ import annotations
@@ -166,6 +167,9 @@ def fit(folder: Path) -> tuple[Mlp, dict]:
         "seed": SEED,
         "model": f"{MEMBERS} MLPs {len(FEATURE_NAMES)}-{HIDDEN}-{HIDDEN}-3 averaged, tanh; Adam lr {LEARNING_RATE}, L2 {L2}, "
                  f"{EPOCHS} epochs of batches of {BATCH}; targets OTP - hand over the last {TRAIN_WINDOW_S} s",
+        "augmentation": f"{NOISY_COPIES} copies of each motion: hand noise {HAND_NOISE_M} m, chest drift {CHEST_DRIFT_M} m "
+                        f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped",
+        "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share})",
         "features": list(FEATURE_NAMES),
         "cv_0-249": cv,
         "held_out_250-299": held,
