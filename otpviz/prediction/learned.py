@@ -20,7 +20,6 @@ import numpy as np
 
 from otpviz.kinematics import least_squares_velocity
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
-from otpviz.prediction.otp import check_observation
 
 #: the shipped weights (docs/fit_learned.py writes them)
 LEARNED_WEIGHTS = Path(__file__).with_name("learned_weights.npz")
@@ -152,10 +151,9 @@ class LearnedPredictor(ExtendedPredictor):
         self.mlp = load_mlp(Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS)
         self.features = ReachFeatures(config.max_hand_speed_mps, config.max_rejected)
 
-    def update(self, t: float, hand_position, body_position=None):
-        t_ok, hand = check_observation(t, hand_position, self.t_last)
-        self.features.add(t_ok, hand, self._chest(body_position))
-        return super().update(t, hand_position, body_position)
+    def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray):
+        self.features.add(t, hand, chest)
+        return super()._observe(t, hand, chest)
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         share = self.config.mlp_share

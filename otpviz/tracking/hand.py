@@ -10,8 +10,8 @@ addition: x_approx also favours points far from where the region's sphere cuts t
 The fast path works in a pixel window around the projection of x_prev and never builds the
 full cloud: crop (every s-th pixel of a close hand's window, ``max_region_span_px``), deproject the
 window, sphere mask, boundary by erosion of the mask, boundary counts by a box filter in the image,
-mean shift in 3D. :func:`locate_hand_reference` does the
-same on the full cloud with open3d's boundary points: slow, for checking the fast path.
+mean shift in 3D. :func:`locate_hand_reference` does the same on the full cloud with open3d's
+boundary points: slow, for checking the fast path.
 """
 
 from __future__ import annotations
