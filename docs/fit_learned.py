@@ -9,6 +9,10 @@ tracking's errors simulated; features computed as the predictor computes them
 layers of HIDDEN, Adam on the mean squared error with an L2 penalty, float64, fixed seeds, so the
 same data give the same weights. Prints and stores in the weights file (``provenance``) the
 5-fold cross-validated figures of ``learned`` on 0-249 (folds by motion) and its figures on 250-299.
+
+The spread model (:class:`SpreadModel`) is fitted on the cross-validated predictions: each fold's
+networks predict the motions they did not see, and the spread is fitted to those errors (from the
+first output to the end), so that it is calibrated on motions the model has not trained on.
 """
 
 from __future__ import annotations
@@ -23,7 +27,10 @@ import numpy as np
 from otpviz.evaluation.datasets import find_motion_files, load_motion
 from otpviz.evaluation.metrics import summarize
 from otpviz.evaluation.runner import evaluate
-from otpviz.prediction.learned import FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, Mlp, ReachFeatures
+from otpviz.prediction.learned import (
+    FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, Mlp, ReachFeatures, SpreadModel, load_mlp,
+)
+from otpviz.types import Phase
 
 TRAIN_WINDOW_S = 1.5
 HIDDEN = 16
@@ -39,6 +46,8 @@ CHEST_DRIFT_M, CHEST_DRIFT_S, CHEST_NOISE_M = 0.04, 0.5, 0.01
 LOST_SHARE = 0.07
 HELD_OUT_FROM = 250  # dev motions with this index or more are never trained on
 FOLDS = 5
+SPREAD_COVERAGE = 0.9
+SPREAD_MIN_SIGMA_M = 0.005  # a mode no frame of dev reached still gets a region
 
 
 def motion_index(motion) -> int:
@@ -122,11 +131,52 @@ def _gradients(params, x, y):
     return [x.T @ d1, d1.sum(0), a1.T @ d2, d2.sum(0), a2.T @ g, g.sum(0)]
 
 
-def scores(mlp: Mlp, motions, workdir: Path) -> list:
-    """Each motion's protocol score for ``learned`` with these weights."""
+def fit_spread(err: np.ndarray, mode: np.ndarray, ensemble_std: np.ndarray) -> SpreadModel:
+    """The spread model of prediction errors ``err`` (N, 3) m at steps of ``mode`` (N,) with the
+    walking prior's ``ensemble_std`` (N, 3) m: per axis, sigma = the median of |err| as a linear
+    function of the mode and the ensemble std (least absolute deviations, by iteratively
+    reweighted least squares), then the factor that puts SPREAD_COVERAGE of the frames inside."""
+    onehot = (mode[:, None] == np.arange(3)).astype(float)
+    sigma = np.zeros((4, 3))
+    for a in range(3):
+        x, y = np.column_stack([onehot, ensemble_std[:, a]]), np.abs(err[:, a])
+        b = np.linalg.lstsq(x, y, rcond=None)[0]
+        for _ in range(100):
+            w = 1.0 / np.maximum(np.abs(y - x @ b), 1e-4)
+            b = np.linalg.lstsq(x * np.sqrt(w)[:, None], y * np.sqrt(w), rcond=None)[0]
+        sigma[:, a] = np.maximum(b, 0.0)
+    sigma[:3] = np.maximum(sigma[:3], SPREAD_MIN_SIGMA_M)
+    radius = np.sqrt(((err / (sigma[mode] + sigma[3] * ensemble_std)) ** 2).sum(axis=1))
+    return SpreadModel(sigma, float(np.quantile(radius, SPREAD_COVERAGE)))
+
+
+def spread_samples(weights: Path, motions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(error (N, 3) m, mode (N,), ensemble std (N, 3) m) of ``learned`` with these weights at
+    every step from its first output to its end, pooled over ``motions``."""
+    err, mode, std = [], [], []
+    for m in motions:
+        p = LearnedPredictor(replace(LearnedConfig(), weights_file=str(weights)), m.robot_position, m.human_position)
+        for k, t in enumerate(m.t):
+            s = p.update(float(t), m.hand[k], m.chest[k])
+            if s.integrated is None:
+                continue
+            err.append(s.integrated - m.reference_otp)
+            mode.append(p.spread_inputs[0])
+            std.append(p.spread_inputs[1])
+            if s.phase is Phase.ENDED:
+                break
+    return np.array(err), np.array(mode), np.array(std)
+
+
+def save_weights(mlp: Mlp, workdir: Path, spread: SpreadModel | None = None) -> Path:
     path = workdir / f"weights_{len(list(workdir.iterdir()))}.npz"  # a new file each time: weights are cached by file
-    mlp.save(path, {})
-    cfg = replace(LearnedConfig(), weights_file=str(path))
+    mlp.save(path, {}, spread)
+    return path
+
+
+def scores(weights: Path, motions) -> list:
+    """Each motion's protocol score for ``learned`` with these weights."""
+    cfg = replace(LearnedConfig(), weights_file=str(weights))
     return evaluate(motions, [cfg]).scores[cfg.name]
 
 
@@ -140,11 +190,12 @@ def headline(motion_scores: list) -> dict:
         "end_10/15cm": [pct(f["end_10cm"]), pct(f["end_15cm"])],
         "coarse_box_all": pct(f["coarse_box"]["all"]),
         "convergence_15cm_median": pct(f["convergence_15cm_median"]),
+        "spread_coverage_90": pct(f["spread_coverage_90"]),
     }
 
 
-def fit(folder: Path) -> tuple[Mlp, dict]:
-    """The shipped MLP (trained on all of 0-249) and its provenance."""
+def fit(folder: Path) -> tuple[Mlp, SpreadModel, dict]:
+    """The shipped MLP (trained on all of 0-249), its spread model and their provenance."""
     motions = [load_motion(p) for p in find_motion_files([folder])]
     motions = [m for m in motions if m.valid and m.chest is not None]
     dev = [m for m in motions if motion_index(m) < HELD_OUT_FROM]
@@ -152,13 +203,16 @@ def fit(folder: Path) -> tuple[Mlp, dict]:
     order = np.random.default_rng(SEED).permutation(len(dev))
     folds = np.array_split(order, FOLDS)
     with tempfile.TemporaryDirectory() as tmp:
-        cv_scores = []  # every motion of 0-249, scored by the model that did not see it
+        work = Path(tmp)
+        folded = []  # each fold's weights and the motions of 0-249 it did not see
         for k, fold in enumerate(folds):
             test = set(fold.tolist())
             mlp = train(*samples([m for i, m in enumerate(dev) if i not in test]), seed=SEED + 100 * (k + 1))
-            cv_scores += scores(mlp, [dev[i] for i in sorted(test)], Path(tmp))
+            folded.append((save_weights(mlp, work), [dev[i] for i in sorted(test)]))
+        spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(w, ms) for w, ms in folded))))
+        cv_scores = [s for w, ms in folded for s in scores(save_weights(load_mlp(w), work, spread), ms)]
         mlp = train(*samples(dev), seed=SEED)
-        held = headline(scores(mlp, held_out, Path(tmp)))
+        held = headline(scores(save_weights(mlp, work, spread), held_out))
     cv = headline(cv_scores)
     prov = {
         "data": f"{folder.name}: {len(dev)} valid motions with index < {HELD_OUT_FROM} trained on, "
@@ -171,11 +225,13 @@ def fit(folder: Path) -> tuple[Mlp, dict]:
                         f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped",
         "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share})",
         "features": list(FEATURE_NAMES),
+        "spread": f"sigma per axis (rows walking, standing, ended, ensemble gain) = {np.round(spread.sigma_m, 4).tolist()} m, "
+                  f"90 % region = {spread.scale_90:.3f} sigma; fitted on the cross-validated predictions of 0-249",
         "cv_0-249": cv,
         "held_out_250-299": held,
         "numpy": np.__version__,
     }
-    return mlp, prov
+    return mlp, spread, prov
 
 
 def main(argv: list[str]) -> None:
@@ -186,8 +242,8 @@ def main(argv: list[str]) -> None:
         out = Path(args[i + 1])
         del args[i : i + 2]
     folder = Path(args[0]) if args else Path(__file__).resolve().parents[2] / "shared/datasets/dynamic-handover/dev"
-    mlp, prov = fit(folder)
-    mlp.save(out, prov)
+    mlp, spread, prov = fit(folder)
+    mlp.save(out, prov, spread)
     print(f"wrote {out}")
     print(f"5-fold CV on 0-{HELD_OUT_FROM - 1}: {prov['cv_0-249']}")
     print(f"held out {HELD_OUT_FROM}-299: {prov['held_out_250-299']}")

@@ -44,6 +44,8 @@ class PredictionStep:
 
     ``integrated`` is what a robot would be sent; it is None while ``phase`` is IDLE and frozen
     at its last value once ENDED. ``dynamic`` is None where the model is undefined (s <= 0).
+    ``spread``, from predictors that give one, is the predicted 90 % region around
+    ``integrated``: the half-axes (m, robot x, y, z) of an axis-aligned ellipsoid.
     """
 
     t: float
@@ -57,6 +59,7 @@ class PredictionStep:
     tf: float | None = None
     speed_mps: float = 0.0
     events: tuple[Event, ...] = field(default_factory=tuple)
+    spread: np.ndarray | None = None
 
 
 @dataclass

@@ -116,7 +116,7 @@ def test_eval_on_dev_motions_shape_range_determinism(dev_set):
     for summary in j1["configs"].values():
         assert set(summary) == {
             "coarse_box", "end_10cm", "end_15cm", "converged_10cm", "convergence_10cm_median",
-            "converged_15cm", "convergence_15cm_median", "end_error_median", "lead",
+            "converged_15cm", "convergence_15cm_median", "end_error_median", "lead", "spread_coverage_90",
         }
         assert set(summary["coarse_box"]) == {"x", "y", "z", "all"}
         assert set(summary["lead"]) == {"0.2", "0.5"}
@@ -126,6 +126,9 @@ def test_eval_on_dev_motions_shape_range_determinism(dev_set):
         assert all(0.0 <= f <= 1.0 for f in fractions)
         assert summary["end_15cm"] >= summary["end_10cm"]
         assert all(e is None or 0 <= e < 5 for e in summary["end_error_median"].values())
+    # only learned predicts a 90 % region
+    assert [n for n, s in j1["configs"].items() if s["spread_coverage_90"] is not None] == ["learned"]
+    assert 0.0 <= j1["configs"]["learned"]["spread_coverage_90"] <= 1.0
     assert len(j1["motions"]) == len(CONFIGS) * j1["n_motions"]
     rec = j1["motions"][0]
     assert {"name", "config", "t0", "end_error", "in_coarse", "convergence_10cm"} <= set(rec)

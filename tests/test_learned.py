@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
-from otpviz.prediction.learned import FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, load_mlp, provenance
+from otpviz.prediction.learned import FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, load_mlp, load_spread, provenance
 
 
 def test_features_of_a_hand_moving_at_constant_velocity_before_a_still_chest():
@@ -80,13 +80,14 @@ def test_other_weights_can_be_named_on_the_command_line(tmp_path):
         chest = np.array([0.3, 1.9 - 1.0 * t, 1.3])
         step = pred.update(float(t), chest + [0.1, -0.2, -0.3], chest)
     np.testing.assert_allclose(step.static, chest + [0.1, -0.2, -0.3], atol=1e-12)
+    assert step.spread is None  # weights saved without a spread model: points only, no crash
     assert json.loads(str(np.load(other)["provenance"]))["note"] == "predicts the hand itself"
 
 
 def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
-    """docs/fit_learned.py on dev 0-249 (the shipped model only, not its cross-validation)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs"))
-    import fit_learned as fl
+    """docs/fit_learned.py on dev 0-249 (the shipped model only, not its cross-validation nor
+    the spread model fitted on it)."""
+    fl = _fit_learned()
 
     from otpviz.evaluation.datasets import find_motion_files, load_motion
 
@@ -121,3 +122,47 @@ def test_a_snap_and_a_dropped_frame_do_not_throw_the_walking_prior_off():
         later = [np.linalg.norm(s.integrated - by_t[s.t]) for s in steps if s.t > m.t[k + 5] and s.integrated is not None]
         assert later and max(later) < 0.02  # 4.6 cm with the snap not left out
     assert np.linalg.norm(clean[-1].integrated - m.reference_otp) < 0.03
+
+
+def _fit_learned():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs"))
+    import fit_learned
+
+    return fit_learned
+
+
+def test_the_spread_fit_recovers_gaussian_errors_in_closed_form():
+    """Errors N(0, s) per axis, s = base[mode] + gain * ensemble std: the fit's sigma is the
+    median of |N(0, s)|, 0.6745 s, and the 90 % factor chi_3's 90 % point over it,
+    sqrt(6.2514) / 0.6745 = 3.707."""
+    fl = _fit_learned()
+    rng = np.random.default_rng(0)
+    n = 200_000
+    base = np.array([[0.05, 0.04, 0.02], [0.20, 0.10, 0.06], [0.01, 0.03, 0.01]])
+    gain = np.array([1.5, 0.5, 0.0])
+    mode = rng.integers(0, 3, n)
+    std = np.where((mode == 0)[:, None], rng.uniform(0.0, 0.05, (n, 3)), 0.0)
+    err = rng.normal(0.0, 1.0, (n, 3)) * (base[mode] + gain * std)
+    spread = fl.fit_spread(err, mode, std)
+    np.testing.assert_allclose(spread.sigma_m[:3], 0.6745 * base, rtol=0.03)
+    np.testing.assert_allclose(spread.sigma_m[3], 0.6745 * gain, atol=0.05)
+    assert spread.scale_90 == pytest.approx(np.sqrt(6.2514) / 0.6745, rel=0.02)
+
+
+def test_the_predicted_spread_is_calibrated_on_held_out_dev_motions(dev_set):
+    """The shipped spread model was fitted on cross-validated predictions of dev 0-249 (90 % of
+    their frames inside); on 250-299, which nothing was fitted on, the 90 % region still holds
+    the reference OTP in 75-97 % of the frames (81 % when it was shipped: those motions are
+    harder, every figure of learned is lower there). Every step with a prediction has one."""
+    from otpviz.evaluation.datasets import find_motion_files, load_motion
+    from otpviz.evaluation.runner import evaluate
+
+    assert load_spread(LEARNED_WEIGHTS) is not None
+    held = [m for m in map(load_motion, find_motion_files([dev_set])) if m.valid and int(m.name.rsplit("_", 1)[1]) >= 250]
+    result = evaluate(held, [CONFIGS["learned"]])
+    coverage = result.to_json()["configs"]["learned"]["spread_coverage_90"]
+    assert 0.75 <= coverage <= 0.97
+    for score in result.scores["learned"]:
+        tr = score.trace
+        has = np.isfinite(tr.integrated).all(axis=1)
+        assert (np.isfinite(tr.spread[has]).all() and (tr.spread[has] > 0).all()) and np.isnan(tr.spread[~has]).all()

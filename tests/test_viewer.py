@@ -432,3 +432,21 @@ def test_unaligned_color_gets_its_own_camera(headless_viewer, tmp_path, otpviz):
         return _count(img[: h // 2, int(0.8 * w):], ORANGE) > 2000
 
     _screenshot(headless_viewer, 3, tmp_path / "native.png", color_view_drawn)
+
+
+def test_learned_draws_its_90_percent_region_around_its_otp(tmp_path, otpviz):
+    """learned's predicted spread: an ellipsoid centred on the integrated OTP on every frame with
+    a prediction, with positive half-axes, and on no other frame."""
+    out = tmp_path / "learned.rrd"
+    proc = otpviz("export", BUNDLED, "-o", out, "-c", "learned")
+    assert proc.returncode == 0, proc.stderr
+    chunks = chunks_by_path(out)
+    frames, centers = column(chunks["/world/otp/learned/spread"], "Ellipsoids3D:centers")
+    _, halves = column(chunks["/world/otp/learned/spread"], "Ellipsoids3D:half_sizes")
+    p_frames, points = column(chunks["/world/otp/learned/integrated"], "Points3D:positions")
+    integrated = dict(zip(p_frames, points))
+    drawn = [k for k, c in enumerate(centers) if c]
+    assert drawn and len(drawn) == sum(1 for p in points if p)
+    for k in drawn:
+        np.testing.assert_allclose(centers[k][0], integrated[frames[k]][0], atol=1e-6)
+        assert all(h > 0 for h in halves[k][0])

@@ -31,24 +31,42 @@ class Trace:
     t0: float | None  # detected reach onset
     first: int | None  # index of the first output
     end: int | None  # index of the last step before the prediction ended (or the last frame)
+    #: (N, 3) m, the 90 % region's half-axes (PredictionStep.spread); None from predictors without
+    spread: np.ndarray | None = None
 
     @classmethod
     def from_steps(cls, steps: list[PredictionStep]) -> Trace:
         t = np.array([s.t for s in steps], dtype=float)
         integrated = np.full((len(steps), 3), np.nan)
+        spread = None
         first = end = None
         t0 = None
         for k, s in enumerate(steps):
             if s.integrated is None:
                 continue
             integrated[k] = s.integrated
+            if s.spread is not None:
+                if spread is None:
+                    spread = np.full((len(steps), 3), np.nan)
+                spread[k] = s.spread
             if first is None:
                 first, t0 = k, s.t0
             if end is None and s.phase is Phase.ENDED:
                 end = k
         if first is not None and end is None:
             end = len(steps) - 1
-        return cls(t=t, integrated=integrated, t0=t0, first=first, end=end)
+        return cls(t=t, integrated=integrated, t0=t0, first=first, end=end, spread=spread)
+
+    def spread_hits(self, reference_otp: np.ndarray) -> tuple[int, int]:
+        """(frames whose 90 % region holds the reference, frames with a region), from the first
+        output to the end; (0, 0) without spreads."""
+        if self.spread is None or self.first is None:
+            return 0, 0
+        span = slice(self.first, self.end + 1)
+        h = self.spread[span]
+        has = np.isfinite(h).all(axis=1) & (h > 0).all(axis=1)
+        r2 = (((self.integrated[span][has] - reference_otp) / h[has]) ** 2).sum(axis=1)
+        return int((r2 <= 1.0).sum()), int(has.sum())
 
 
 @dataclass
@@ -72,6 +90,8 @@ class MotionScore:
     trace: Trace | None = None
     hand: np.ndarray | None = None
     reference_otp: np.ndarray | None = None
+    #: (frames whose predicted 90 % region held the reference, frames with a region)
+    spread_hits: tuple[int, int] = (0, 0)
 
     @property
     def in_coarse_axes(self) -> np.ndarray:
@@ -146,6 +166,7 @@ def score_motion(
         movement_error=movement_error,
         lead_hits=lead_hits,
         trace=trace, hand=hand, reference_otp=np.asarray(reference_otp, float),
+        spread_hits=trace.spread_hits(np.asarray(reference_otp, float)),
     )
 
 
@@ -181,6 +202,9 @@ def summarize(scores: list[MotionScore]) -> dict:
         f"{L:g}": {f"in_{round(b * 100)}cm": _frac(s.lead[L][b] for s in scores) for b in FINE_BOXES_M}
         for L in LEAD_TIMES_S
     }
+    inside, frames = (sum(s.spread_hits[i] for s in scores) for i in (0, 1))
+    # of all frames of all motions: how often the predicted 90 % region held the reference
+    out["spread_coverage_90"] = inside / frames if frames else None
     return out
 
 

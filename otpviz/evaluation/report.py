@@ -39,6 +39,9 @@ def format_table(result: EvalResult) -> str:
         f"{result.n_motions} motion{'' if result.n_motions == 1 else 's'} ({result.n_skipped} skipped as invalid). Figures: % of motions; "
         "convergence median: % of the movement (never = 100)."
     )
+    for name, s in summary.items():
+        if s["spread_coverage_90"] is not None:
+            lines.append(f"{name}: its predicted 90 % region held the reference OTP in {100 * s['spread_coverage_90']:.1f} % of frames")
     tr = result.tracking
     if tr is not None:
         lines.append(

@@ -207,8 +207,13 @@ class ExtendedPredictor:
         self.last = PredictionStep(
             t=t, phase=self.phase, static=prior, dynamic=dynamic, integrated=integrated, weight=weight,
             t0=self.started, ts=self.t0, tf=self.tf, speed_mps=speed_rel, events=tuple(events),
+            spread=self._spread(walking),
         )
         return self.last
+
+    def _spread(self, walking: bool) -> np.ndarray | None:
+        """The 90 % region's half-axes around this step's prediction (m); extended gives none."""
+        return None
 
     # -- steps -------------------------------------------------------------------------------
 

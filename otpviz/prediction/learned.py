@@ -3,7 +3,8 @@
 What the MLP sees is only what the depth pipeline gives a predictor: the hand and the chest, with
 their recent history (:class:`ReachFeatures`). It predicts OTP - hand; the walking prior is the
 mean of that and ``extended``'s linear prior (``mlp_share``). Everything else (walking or standing,
-the standing person's minimum-jerk reach, the end test) is ``extended``'s.
+the standing person's minimum-jerk reach, the end test) is ``extended``'s. Each step also gives
+its 90 % region (:class:`SpreadModel`), calibrated on dev by cross-validation.
 
 Inference is numpy only; the weights are package data in ``.npz`` (no pickle), written with their
 provenance by ``docs/fit_learned.py``. Robot frame, meters and seconds throughout.
@@ -20,6 +21,7 @@ import numpy as np
 
 from otpviz.kinematics import least_squares_velocity
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
+from otpviz.types import Phase
 
 #: the shipped weights (docs/fit_learned.py writes them)
 LEARNED_WEIGHTS = Path(__file__).with_name("learned_weights.npz")
@@ -77,14 +79,45 @@ class Mlp:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return self.members(x).mean(axis=0)
 
-    def save(self, path: Path, provenance: dict) -> None:
+    def save(self, path: Path, provenance: dict, spread: SpreadModel | None = None) -> None:
         arrays = {f"w{k}": w for k, (w, _) in enumerate(self.layers)} | {f"b{k}": b for k, (_, b) in enumerate(self.layers)}
+        if spread is not None:
+            arrays |= {"spread_sigma": spread.sigma_m, "spread_scale_90": np.float64(spread.scale_90)}
         np.savez(path, mean=self.mean, scale=self.scale, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
+
+
+#: the modes of a step the spread tells apart (rows of SpreadModel.sigma_m)
+WALKING, STANDING, ENDED = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class SpreadModel:
+    """The predicted 90 % region of a step: an axis-aligned ellipsoid around the prediction with
+    half-axes ``scale_90 * sigma`` (m), where per axis ``sigma = sigma_m[mode] + sigma_m[3] *
+    ensemble std`` (the members' spread of the walking prior, 0 otherwise). ``sigma_m`` (4, 3) is
+    the median absolute error's fit on cross-validated dev predictions, ``scale_90`` the factor
+    that puts 90 % of those frames inside (errors are heavy-tailed: about 4.6, not a Gaussian's
+    3.7)."""
+
+    sigma_m: np.ndarray
+    scale_90: float
+
+    def half_axes(self, mode: int, ensemble_std: np.ndarray) -> np.ndarray:
+        return self.scale_90 * (self.sigma_m[mode] + self.sigma_m[3] * ensemble_std)
 
 
 def load_mlp(path: Path) -> Mlp:
     """The MLP in ``path`` (``Mlp.save``); ValueError (one line) if it is not one. Read once per
     version of the file: every reach builds a predictor."""
+    return _load_file(path)[0]
+
+
+def load_spread(path: Path) -> SpreadModel | None:
+    """The spread model saved with the MLP in ``path``; None if the file has none."""
+    return _load_file(path)[1]
+
+
+def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None]:
     path = Path(path).resolve()
     try:
         stat = path.stat()
@@ -94,16 +127,20 @@ def load_mlp(path: Path) -> Mlp:
 
 
 @lru_cache(maxsize=4)
-def _load(path: str, _mtime_ns: int, _size: int) -> Mlp:
+def _load(path: str, _mtime_ns: int, _size: int) -> tuple[Mlp, SpreadModel | None]:
     try:
         with np.load(path, allow_pickle=False) as f:
             n = sum(1 for k in f.files if k.startswith("w"))
             mlp = Mlp(f["mean"], f["scale"], tuple((f[f"w{k}"], f[f"b{k}"]) for k in range(n)))
+            spread = SpreadModel(f["spread_sigma"], float(f["spread_scale_90"])) if "spread_sigma" in f.files else None
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{path}: not learned-predictor weights ({exc})") from None
     if n < 1 or mlp.mean.shape != (len(FEATURE_NAMES),) or mlp.layers[0][0].shape[1:2] != mlp.mean.shape or mlp.layers[-1][0].shape[2] != 3:
         raise ValueError(f"{path}: weights for {mlp.mean.shape} features, expected {len(FEATURE_NAMES)}")
-    return mlp
+    if spread is not None and (spread.sigma_m.shape != (4, 3) or not np.isfinite(spread.sigma_m).all()
+                               or (spread.sigma_m < 0).any() or not 0 < spread.scale_90 < 100):
+        raise ValueError(f"{path}: bad spread model (sigma {spread.sigma_m.shape}, scale {spread.scale_90})")
+    return mlp, spread
 
 
 def provenance(path: Path = LEARNED_WEIGHTS) -> dict:
@@ -144,18 +181,33 @@ def _at(samples, t: float) -> np.ndarray:
 
 
 class LearnedPredictor(ExtendedPredictor):
-    """``extended``, whose walking prior is (partly) hand + mlp(features)."""
+    """``extended``, whose walking prior is (partly) hand + mlp(features), each step with its
+    spread when the weights file has a spread model."""
 
     def __init__(self, config: LearnedConfig, robot_position, human_position) -> None:
         super().__init__(config, robot_position, human_position)
-        self.mlp = load_mlp(Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS)
+        weights = Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS
+        self.mlp, self.spread_model = load_mlp(weights), load_spread(weights)
         self.features = ReachFeatures(config.max_hand_speed_mps, config.max_rejected)
+        #: what the latest step's spread was computed from: (mode, the walking prior's ensemble
+        #: std in m); docs/fit_learned.py fits the spread model on these
+        self.spread_inputs: tuple[int, np.ndarray] = (STANDING, np.zeros(3))
+        self._ensemble_std: np.ndarray | None = None
 
     def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray):
         self.features.add(t, hand, chest)
+        self._ensemble_std = None
         return super()._observe(t, hand, chest)
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         share = self.config.mlp_share
-        learnt = hand + self.mlp(self.features.vector(self.robot))
+        members = self.mlp.members(self.features.vector(self.robot))
+        self._ensemble_std = share * members.std(axis=0)
+        learnt = hand + members.mean(axis=0)
         return share * learnt + (1.0 - share) * super()._walking_prior(hand, c, v_c)
+
+    def _spread(self, walking: bool) -> np.ndarray | None:
+        std = np.zeros(3) if self._ensemble_std is None else self._ensemble_std
+        mode = ENDED if self.phase is Phase.ENDED else WALKING if walking else STANDING
+        self.spread_inputs = (mode, std)
+        return None if self.spread_model is None else self.spread_model.half_axes(mode, std)

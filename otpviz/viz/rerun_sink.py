@@ -27,6 +27,7 @@ OTP_COLORS = {"static": _rgb(80, 140, 255), "dynamic": _rgb(255, 170, 0), "integ
 BODY, BODY_POINTS = _rgb(200, 120, 255), _rgb(120, 90, 150)
 REGION, BOUNDARY, SEED, APPROX, HAND, TRAIL, TRUTH = (
     _rgb(90, 170, 255), _rgb(255, 220, 0), _rgb(0, 255, 255), _rgb(255, 120, 0), _rgb(255, 255, 255), _rgb(200, 200, 200), _rgb(0, 255, 0))
+SPREAD = np.array([[255, 255, 255, 110]], dtype=np.uint8)  # the 90 % region: a faint wireframe
 _NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to draw this frame
 REGION_MAX_POINTS = 1500
 BODY_MAX_POINTS = 300
@@ -82,6 +83,7 @@ class RerunSink:
         self._peak_logged: set[str] = set()
         self._body_status = None
         self._states: dict[str, str] = {}  # the latest state of each lane under states/
+        self._spread_shown: set[str] = set()  # the configurations whose predictor gives a spread
 
     # -- static ------------------------------------------------------------------------------
 
@@ -195,6 +197,10 @@ class RerunSink:
         rec.log("world/hand/trail", rr.LineStrips3D.from_fields(colors=TRAIL, radii=0.003), static=True)
         rec.log("world/body/heading", rr.Arrows3D.from_fields(colors=BODY, radii=0.01, labels="heading",
                                                               show_labels=False), static=True)
+        for name in self.configs:
+            rec.log(f"world/otp/{self._part[name]}/spread", rr.Ellipsoids3D.from_fields(
+                colors=SPREAD, line_radii=0.002, fill_mode="MajorWireframe",
+                labels=f"90 % region ({name})", show_labels=False), static=True)
         if sf.reference_otp is not None:
             for name in self.configs:
                 for label, half in BOXES:
@@ -261,6 +267,11 @@ class RerunSink:
         for kind in ("static", "dynamic", "integrated"):
             p = getattr(step, kind)
             rec.log(f"{base}/{kind}", rr.Points3D.from_fields(positions=_NONE if p is None else p[None]))
+        if step.spread is not None or name in self._spread_shown:
+            self._spread_shown.add(name)
+            shown = step.spread is not None and step.integrated is not None
+            rec.log(f"{base}/spread", rr.Ellipsoids3D.from_fields(
+                centers=step.integrated[None] if shown else _NONE, half_sizes=step.spread[None] if shown else _NONE))
         rec.log(f"plots/weight/{part}", rr.Scalars(step.weight))
         if Event.PEAK in step.events:
             rec.log("plots/speed/peak", rr.Scalars(step.speed_mps))
