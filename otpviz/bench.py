@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -200,24 +204,30 @@ EXPORT_SCENARIO = "wave"
 
 
 def long_export_figures(workdir: Path) -> dict[str, float]:
-    """Export of a rendered 5.4 s handover: at 424x240 with the paper's configuration, at 640x480
-    with every configuration; multiples of real time and MB per recorded second."""
+    """Export of a rendered 5.4 s handover as a user runs it, ``otpviz export`` in a new process
+    (start-up included): at 424x240 with the paper's configuration, at 640x480 with every
+    configuration; multiples of real time and MB per recorded second, also without start-up
+    (the process's own count of its export time)."""
     from otpviz.geometry import Intrinsics
-    from otpviz.prediction.configs import resolve_configs
     from otpviz.sources.synthetic import scenario_motion, write_recording
-    from otpviz.viz.app import export
 
     out: dict[str, float] = {}
     m = scenario_motion(EXPORT_SCENARIO, 30.0, 0)
     for (w, h), names in (((424, 240), ["paper"]), ((640, 480), ["all"])):
         rec, rrd = workdir / f"long_{w}x{h}.db3", workdir / f"long_{w}x{h}.rrd"
         write_recording(m, rec, Intrinsics.d435_depth(w, h), 30, seed=0)
+        cmd = [sys.executable, "-m", "otpviz", "export", str(rec), "-o", str(rrd), *(a for n in names for a in ("-c", n))]
         t0 = time.perf_counter()
-        frames, _ = export(rec, rrd, resolve_configs(names))
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, CI="1"))
         elapsed = time.perf_counter() - t0
-        seconds = frames / 30.0
+        if proc.returncode != 0:
+            raise RuntimeError(f"otpviz export failed: {proc.stderr.strip().splitlines()[-1:]}")
+        # "wrote F: N frames in S s, ..." (the export itself, without the process's start-up)
+        frames, inner = re.search(r"(\d+) frames in ([\d.]+) s", proc.stdout).groups()
+        seconds = int(frames) / 30.0
         key = f"{w}x{h}_{names[0]}"
         out[f"export_x_realtime_{key}"] = seconds / elapsed
+        out[f"export_x_realtime_{key}_no_startup"] = seconds / max(float(inner), 1e-3)
         out[f"export_mb_per_s_{key}"] = rrd.stat().st_size / 1e6 / seconds
     return out
 
@@ -274,9 +284,10 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
             echo(f"  export of the bundled recording (paper config): {out['export_x_realtime']:.1f}x real time, "
                  f"{out['export_rrd_mb']:.1f} MB .rrd   (target >= 4x, <= 30 MB)")
         out.update(long_export_figures(Path(tmp)))
-        echo(f"  export of a {EXPORT_SCENARIO!r} handover (5.4 s, process start-up not included): 424x240 paper "
-             f"{out['export_x_realtime_424x240_paper']:.1f}x real time, {out['export_mb_per_s_424x240_paper']:.1f} MB/s; "
-             f"640x480 every config {out['export_x_realtime_640x480_all']:.1f}x, {out['export_mb_per_s_640x480_all']:.1f} MB/s"
+        echo(f"  otpviz export of a {EXPORT_SCENARIO!r} handover (5.4 s, the whole process; without start-up): 424x240 paper "
+             f"{out['export_x_realtime_424x240_paper']:.1f}x real time ({out['export_x_realtime_424x240_paper_no_startup']:.1f}x), "
+             f"{out['export_mb_per_s_424x240_paper']:.1f} MB/s; 640x480 every config {out['export_x_realtime_640x480_all']:.1f}x "
+             f"({out['export_x_realtime_640x480_all_no_startup']:.1f}x), {out['export_mb_per_s_640x480_all']:.1f} MB/s"
              "   (targets >= 4x, <= 1.0 MB/s; >= 2x, <= 2.5 MB/s)")
     return out
 

@@ -144,7 +144,7 @@ def export_cmd(
     if interrupted:
         typer.echo(f"otpviz: interrupted: {out} holds the first {frames} frames ({size:.1f} MB), valid and readable", err=True)
         raise typer.Exit(130)
-    typer.echo(f"wrote {out}: {frames} frames in {elapsed:.1f} s, {size:.1f} MB. View it with: {rerun_executable()} {out}")
+    typer.echo(f"wrote {out}: {frames} frames in {elapsed:.2f} s, {size:.1f} MB. View it with: {rerun_executable()} {out}")
 
 
 @command("eval")

@@ -85,6 +85,38 @@ def test_rrd_holds_every_entity_and_a_row_per_frame(export_rrd):
     assert list(frames) == [0, n - 1] and [v[0] for v in lims] == pytest.approx([0.35, 0.35])
 
 
+def test_depth_is_logged_losslessly_as_png_at_each_frames_own_time(export_rrd):
+    """The .rrd's depth is 16-bit PNG, decoded back it is the recording's depth pixel for pixel,
+    with the recording's depth unit; it sits at the frame and sensor time it came with, although
+    it is encoded on another thread."""
+    import cv2
+
+    from otpviz.sources.realsense import RecordingSource
+
+    chunks = chunks_by_path(export_rrd)["/world/camera/depth"]
+    (style,) = [c for c in chunks if c.is_static]
+    style = style.to_record_batch()
+    assert style.column("EncodedDepthImage:media_type").to_pylist()[0] == ["image/png"]
+    frames, blobs = column(chunks, "EncodedDepthImage:blob")
+    with RecordingSource(BUNDLED) as src:
+        recorded = [(f.depth, f.depth_scale) for f in src]
+    assert list(frames) == list(range(len(recorded)))
+    assert style.column("EncodedDepthImage:meter").to_pylist()[0][0] == pytest.approx(1.0 / recorded[0][1], rel=1e-6)
+    for k in (0, len(recorded) // 2, len(recorded) - 1):
+        depth = cv2.imdecode(np.frombuffer(bytes(blobs[k][0]), np.uint8), cv2.IMREAD_UNCHANGED)
+        assert depth.dtype == np.uint16 and np.array_equal(depth, recorded[k][0])
+
+    def sensor_times(path):
+        out = {}
+        for c in chunks_by_path(export_rrd)[path]:
+            if not c.is_static:
+                b = c.to_record_batch()
+                out |= dict(zip(b.column("frame").to_pylist(), b.column("sensor_time").cast("int64").to_pylist()))
+        return out
+
+    assert sensor_times("/world/camera/depth") == sensor_times(f"/world/otp/{PAPER}/box/fine")
+
+
 def test_rrd_explains_itself_and_carries_the_blueprint(export_rrd):
     from rerun.chunk import RrdReader
 

@@ -3,10 +3,13 @@
 
 The 3D view back-projects the depth image through the camera's pinhole, so the scene cloud costs
 one compressed image per frame instead of a point cloud; only the hand region is logged as points.
+Depth (lossless PNG) and color (JPEG) are encoded on a worker thread (:class:`ImageEncoder`).
 """
 
 from __future__ import annotations
 
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -34,7 +37,13 @@ BODY_MAX_POINTS = 300
 TRAIL_FRAMES = 45
 
 
-JPEG_QUALITY = 80  # color is logged as JPEG; depth raw (rerun compresses chunks; PNG cost 3 ms/frame)
+JPEG_QUALITY = 80  # color is logged as JPEG
+#: depth is logged as 16-bit PNG, lossless, run-length deflate at level 1: on a 424x240 render
+#: 66 kB a frame in 3.6 ms (deflate's default strategy 71 kB; level 6 3 % smaller in 9 ms; raw in
+#: rerun's compressed chunks about 85 kB). RVL in numpy would be 53 kB but costs 4.4 ms holding
+#: the GIL, where OpenCV releases it
+PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+ENCODE_MAX_PENDING = 8  # frames waiting for the encoder before the session waits for it
 #: (name, half sizes in m) of the precision boxes drawn around the reference OTP
 BOXES = (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2)))
 #: (name, full sizes in m) of the box limits drawn as lines in the error plots
@@ -84,6 +93,8 @@ class RerunSink:
         self._body_status = None
         self._states: dict[str, str] = {}  # the latest state of each lane under states/
         self._spread_shown: set[str] = set()  # the configurations whose predictor gives a spread
+        self._encoder = ImageEncoder(rec)
+        self._depth_style_done = False
 
     # -- static ------------------------------------------------------------------------------
 
@@ -148,15 +159,21 @@ class RerunSink:
         frame, rec = sf.frame, self.rec
         if frame is None or not self._heavy:
             return
+        if frame.color is not None and not self._color_camera_done:
+            self._log_color_camera(frame)
         depth = frame.depth
-        meter = 1.0 / frame.depth_scale if depth.dtype == np.uint16 else 1.0
-        # thin points: the hand region, its boundary and the OTPs stand out of the scene cloud
-        rec.log("world/camera/depth", rr.DepthImage(depth, meter=meter, colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35))
-        if frame.color is not None:
-            if not self._color_camera_done:
-                self._log_color_camera(frame)
-            ok, jpg = cv2.imencode(".jpg", frame.color[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-            rec.log("world/color_camera/color", rr.EncodedImage(contents=jpg.tobytes(), media_type="image/jpeg"))
+        if depth.dtype != np.uint16:  # float meters (analytic sources): PNG would round them
+            rec.log("world/camera/depth", rr.DepthImage(depth, meter=1.0, colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35))
+            depth = None
+        elif not self._depth_style_done:
+            # thin points: the hand region, its boundary and the OTPs stand out of the scene cloud
+            rec.log("world/camera/depth", rr.EncodedDepthImage.from_fields(
+                media_type=rr.components.MediaType.PNG, meter=1.0 / frame.depth_scale,
+                colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35), static=True)
+            self._depth_style_done = True
+        times = {"frame": ("sequence", sf.observation.frame_number), "sensor_time": ("duration", sf.observation.t),
+                 "reach": None if sf.reach_pct is None else ("sequence", int(round(sf.reach_pct)))}
+        self._encoder.submit(times, depth, frame.color)
 
     def _log_color_camera(self, frame) -> None:
         """The color camera's own pinhole and pose (static): a D435 recording's native color
@@ -328,9 +345,68 @@ class RerunSink:
             rec.log("events", rr.TextLog(text, level=level))
 
     def close(self) -> None:
+        self._encoder.close()
         if self._static_done:
             self._log_limits()
         self.rec.flush()
+
+
+class ImageEncoder:
+    """Encodes depth (16-bit PNG) and color (JPEG) on one worker thread and logs them in frame
+    order, each at its own frame's times. OpenCV releases the GIL while it encodes, so this runs
+    on another core while the session tracks the next frames; at most ENCODE_MAX_PENDING frames
+    wait."""
+
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        self._pool: ThreadPoolExecutor | None = None  # started on the first image
+        self._pending: deque[tuple[dict, Future]] = deque()
+
+    def submit(self, times: dict[str, tuple[str, float] | None], depth: np.ndarray | None, color: np.ndarray | None) -> None:
+        """``times``: timeline -> ("sequence" | "duration", value) of the current frame, or None
+        where it has none; ``depth`` uint16. Frames done meanwhile are logged, then the current
+        frame's times are set again."""
+        if depth is None and color is None:
+            return
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="otpviz-encode")
+        self._pending.append((times, self._pool.submit(_encode, depth, color)))
+        logged = False
+        while self._pending and (self._pending[0][1].done() or len(self._pending) > ENCODE_MAX_PENDING):
+            self._log_next()
+            logged = True
+        if logged:
+            self._set_times(times)
+
+    def close(self) -> None:
+        """Log every frame still waiting (also after Ctrl-C: the file keeps what was processed)."""
+        while self._pending:
+            self._log_next()
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def _log_next(self) -> None:
+        # set_time + log costs a third of a send_columns with the same times
+        times, future = self._pending.popleft()
+        png, jpg = future.result()
+        self._set_times(times)
+        if png is not None:
+            self.rec.log("world/camera/depth", rr.EncodedDepthImage.from_fields(blob=png))
+        if jpg is not None:
+            self.rec.log("world/color_camera/color", rr.EncodedImage(contents=jpg, media_type="image/jpeg"))
+
+    def _set_times(self, times: dict[str, tuple[str, float] | None]) -> None:
+        for name, time in times.items():
+            if time is None:
+                self.rec.disable_timeline(name)
+            else:
+                self.rec.set_time(name, **{time[0]: time[1]})
+
+
+def _encode(depth: np.ndarray | None, color: np.ndarray | None) -> tuple[bytes | None, bytes | None]:
+    png = None if depth is None else cv2.imencode(".png", depth, PNG_PARAMS)[1].tobytes()
+    jpg = None if color is None else cv2.imencode(".jpg", color[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1].tobytes()
+    return png, jpg
 
 
 def tracker_state(obs) -> str:
