@@ -40,7 +40,7 @@ TRAIL_FRAMES = 45
 JPEG_QUALITY = 80  # color is logged as JPEG
 #: depth is logged as 16-bit PNG, lossless, run-length deflate at level 1: on a 424x240 render
 #: 66 kB a frame in 3.6 ms (deflate's default strategy 71 kB; level 6 3 % smaller in 9 ms; raw in
-#: rerun's compressed chunks about 85 kB). RVL in numpy would be 53 kB but costs 4.4 ms holding
+#: rerun's compressed chunks about 90 kB). RVL in numpy would be 53 kB but costs 4.4 ms holding
 #: the GIL, where OpenCV releases it
 PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
 ENCODE_MAX_PENDING = 8  # frames waiting for the encoder before the session waits for it
