@@ -63,6 +63,17 @@ def column(chunks, name):
     return np.array(frames)[order], [values[k] for k in order]
 
 
+def latest_at(frames, values, n):
+    """What the viewer shows at each frame 0..n-1 of an entity logged on change: the latest value
+    at or before it (None before the first)."""
+    out, k = [], -1
+    for f in range(n):
+        while k + 1 < len(frames) and frames[k + 1] <= f:
+            k += 1
+        out.append(values[k] if k >= 0 else None)
+    return out
+
+
 def test_rrd_holds_every_entity_and_a_row_per_frame(export_rrd):
     n = n_frames()
     chunks = chunks_by_path(export_rrd)
@@ -73,13 +84,18 @@ def test_rrd_holds_every_entity_and_a_row_per_frame(export_rrd):
     ]
     for cfg in (PAPER, "fix"):
         expected += [f"/world/otp/{cfg}/{k}" for k in ("static", "dynamic", "integrated", "box/coarse", "box/fine")]
-        expected += [f"/plots/error/{cfg}/{a}" for a in "xyz"] + [f"/plots/weight/{cfg}"]
+        expected += [f"/plots/error/{cfg}", f"/plots/weight/{cfg}"]
     missing = [p for p in expected if p not in chunks]
     assert not missing, missing
-    for p in ("/world/camera/depth", "/world/color_camera/color", "/plots/delay_ms", f"/world/otp/{PAPER}/box/fine"):
+    for p in ("/world/camera/depth", "/world/color_camera/color", "/plots/delay_ms", f"/world/otp/{PAPER}/integrated"):
         assert rows(chunks[p]) == n, p
-    timelines = set().union(*(c.timeline_names for c in chunks[f"/world/otp/{PAPER}/box/fine"]))
-    assert {"frame", "sensor_time", "reach"} <= timelines
+    # the boxes' colors are logged when they change, and again where the reach timeline starts
+    assert 2 <= rows(chunks[f"/world/otp/{PAPER}/box/fine"]) < n / 4
+    for path in (f"/world/otp/{PAPER}/integrated", f"/world/otp/{PAPER}/box/fine"):
+        timelines = set().union(*(c.timeline_names for c in chunks[path]))
+        assert {"frame", "sensor_time", "reach"} <= timelines, path
+    _, errs = column(chunks[f"/plots/error/{PAPER}"], "Scalars:scalars")
+    assert all(len(e) == 3 for e in errs)  # |error| x, y, z: one series each
     # the box limits: one column from the first frame to the last, at the box sizes
     frames, lims = column(chunks[f"/plots/error/{PAPER}/limit_coarse_y"], "Scalars:scalars")
     assert list(frames) == [0, n - 1] and [v[0] for v in lims] == pytest.approx([0.35, 0.35])
@@ -114,7 +130,7 @@ def test_depth_is_logged_losslessly_as_png_at_each_frames_own_time(export_rrd):
                 out |= dict(zip(b.column("frame").to_pylist(), b.column("sensor_time").cast("int64").to_pylist()))
         return out
 
-    assert sensor_times("/world/camera/depth") == sensor_times(f"/world/otp/{PAPER}/box/fine")
+    assert sensor_times("/world/camera/depth") == sensor_times(f"/world/otp/{PAPER}/integrated")
 
 
 def test_rrd_explains_itself_and_carries_the_blueprint(export_rrd):
@@ -138,7 +154,10 @@ def test_boxes_are_red_before_convergence_and_green_after(export_rrd):
     ann = read_annotation(BUNDLED)
     chunks = chunks_by_path(export_rrd)
     frames, colors = column(chunks[f"/world/otp/{PAPER}/box/fine"], "Boxes3D:colors")
-    _, errs_x = column(chunks[f"/plots/error/{PAPER}/x"], "Scalars:scalars")
+    colors = latest_at(frames, colors, n_frames())
+    frames = list(range(n_frames()))
+    _, errs = column(chunks[f"/plots/error/{PAPER}"], "Scalars:scalars")
+    errs_x = [e[:1] for e in errs]
     rgba = np.array([c[0] for c in colors], dtype=np.uint32)
     rgb = np.stack([(rgba >> 24) & 255, (rgba >> 16) & 255, (rgba >> 8) & 255], axis=1)
     green = np.all(rgb == GREEN, axis=1)
@@ -305,7 +324,8 @@ def test_export_of_a_time_window_with_thinned_heavy_streams(tmp_path, otpviz):
     chunks = chunks_by_path(out)
     times = json.loads(BUNDLED.with_suffix(".json").read_text())["hand_truth"]
     in_window = [t for t, *_ in times if 1.0 <= t <= 2.5]
-    assert rows(chunks["/world/otp/paper/box/fine"]) == len(in_window)
+    assert rows(chunks["/world/otp/paper/integrated"]) == len(in_window)
+    assert rows(chunks["/world/otp/paper/box/fine"]) >= 1  # logged on change, and on the window's first frame
     assert rows(chunks["/world/camera/depth"]) == -(-len(in_window) // 4)
     for c in chunks["/world/otp/paper/integrated"]:
         if not c.is_static:

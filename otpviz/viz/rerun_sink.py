@@ -26,6 +26,8 @@ def _rgb(*c: int) -> np.ndarray:
 
 
 GREEN, RED, GREY = _rgb(40, 200, 70), _rgb(230, 50, 40), _rgb(150, 150, 150)
+BOX_COLORS = {"inside": GREEN, "outside": RED, "none": GREY}
+ERROR_COLORS = np.array([[240, 100, 160], [160, 220, 60], [80, 160, 255]], dtype=np.uint8)  # x, y, z: not the boxes' red and green
 OTP_COLORS = {"static": _rgb(80, 140, 255), "dynamic": _rgb(255, 170, 0), "integrated": _rgb(255, 255, 255)}
 BODY, BODY_POINTS = _rgb(200, 120, 255), _rgb(120, 90, 150)
 REGION, BOUNDARY, SEED, APPROX, HAND, TRAIL, TRUTH = (
@@ -93,6 +95,8 @@ class RerunSink:
         self._body_status = None
         self._states: dict[str, str] = {}  # the latest state of each lane under states/
         self._spread_shown: set[str] = set()  # the configurations whose predictor gives a spread
+        self._box_states: dict[tuple[str, str], str] = {}  # (configuration, box) -> the state last logged
+        self._on_reach = False  # whether the frames are on the reach timeline
         self._encoder = ImageEncoder(rec)
         self._depth_style_done = False
 
@@ -111,8 +115,8 @@ class RerunSink:
                                                        labels=["reference OTP"]), static=True)
         for name in self.configs:
             part = self._part[name]
-            for axis in "xyz":
-                rec.log(f"plots/error/{part}/{axis}", rr.SeriesLines(names=f"|error {axis}| (m)"), static=True)
+            rec.log(f"plots/error/{part}", rr.SeriesLines(names=[f"|error {axis}| (m)" for axis in "xyz"],
+                                                          colors=ERROR_COLORS), static=True)
             for label, lim in LIMITS:
                 for i, axis in enumerate("xyz"):
                     rec.log(
@@ -147,6 +151,10 @@ class RerunSink:
             rec.set_time("reach", sequence=int(round(sf.reach_pct)))
         else:
             rec.disable_timeline("reach")
+        if (sf.reach_pct is not None) != self._on_reach:
+            # what is logged on change only must be logged again on the reach timeline too
+            self._on_reach = sf.reach_pct is not None
+            self._box_states.clear()
         self._log_images(sf)
         self._log_body(sf)
         self._log_hand(sf)
@@ -296,13 +304,15 @@ class RerunSink:
             return
         for label, half in BOXES:
             inside = box_inside(step.integrated, ref, half)
-            color = GREY if step.integrated is None else (GREEN if inside else RED)
-            rec.log(f"{base}/box/{label}", rr.Boxes3D.from_fields(
-                colors=color, labels=f"{label} box ({name}): {'inside' if inside else 'outside'}"))
+            state = "none" if step.integrated is None else "inside" if inside else "outside"
+            # a box's color is logged when it changes only: the viewer shows the latest value
+            # at each frame, and a log call is most of what a frame costs with many configurations
+            if self._box_states.get((name, label)) != state:
+                self._box_states[(name, label)] = state
+                rec.log(f"{base}/box/{label}", rr.Boxes3D.from_fields(
+                    colors=BOX_COLORS[state], labels=f"{label} box ({name}): {'inside' if inside else 'outside'}"))
         if step.integrated is not None:
-            err = np.abs(step.integrated - ref)
-            for i, axis in enumerate("xyz"):
-                rec.log(f"plots/error/{part}/{axis}", rr.Scalars(err[i]))
+            rec.log(f"plots/error/{part}", rr.Scalars(np.abs(step.integrated - ref)))
 
     def _log_limits(self) -> None:
         """The box limits as constant lines from the first frame to the last, in one column each."""
