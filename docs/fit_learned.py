@@ -10,6 +10,10 @@ layers of HIDDEN, Adam on the mean squared error with an L2 penalty, float64, fi
 same data give the same weights. Prints and stores in the weights file (``provenance``) the
 5-fold cross-validated figures of ``learned`` on 0-249 (folds by motion) and its figures on 250-299.
 
+A second ensemble, the same networks with one output trained TTT_EPOCHS, estimates the time to the
+transfer (s, clipped at TTT_CLIP_S) from the same features at every frame from TTT_BEFORE_S before
+the transfer to TTT_AFTER_S after it: ``learned`` ends a walking person's reach when it runs out.
+
 The spread model (:class:`SpreadModel`) is fitted on the cross-validated predictions: each fold's
 networks predict the motions they did not see, and the spread is fitted to those errors (from the
 first output to the end), so that it is calibrated on motions the model has not trained on.
@@ -28,7 +32,7 @@ from otpviz.evaluation.datasets import find_motion_files, load_motion
 from otpviz.evaluation.metrics import summarize
 from otpviz.evaluation.runner import evaluate
 from otpviz.prediction.learned import (
-    FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, Mlp, ReachFeatures, SpreadModel, load_mlp,
+    FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, Mlp, ReachFeatures, SpreadModel,
 )
 from otpviz.types import Phase
 
@@ -47,6 +51,9 @@ LOST_SHARE = 0.07
 HELD_OUT_FROM = 250  # dev motions with this index or more are never trained on
 FOLDS = 5
 SPREAD_COVERAGE = 0.9
+TTT_BEFORE_S, TTT_AFTER_S, TTT_CLIP_S = 2.5, 0.5, 1.5  # the time-to-transfer network's frames and target
+TTT_EPOCHS = 60
+TTT_SEED_OFFSET = 50  # its seeds: the OTP network's plus this
 SPREAD_MIN_SIGMA_M = 0.005  # a mode no frame of dev reached still gets a region
 
 
@@ -54,11 +61,12 @@ def motion_index(motion) -> int:
     return int(motion.name.rsplit("_", 1)[1])
 
 
-def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray]:
+def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(features, OTP - hand) over the training window of each motion, and of NOISY_COPIES copies
-    of it with depth tracking's errors simulated (:func:`tracking_noise`)."""
+    of it with depth tracking's errors simulated (:func:`tracking_noise`); then (features, time to
+    the transfer (N, 1)) over the time-to-transfer network's frames of the same copies."""
     rng = np.random.default_rng(seed)
-    xs, ys = [], []
+    xs, ys, xt, ts = [], [], [], []
     for m in motions:
         for copy in range(1 + NOISY_COPIES):
             hand, chest, keep = (m.hand, m.chest, np.ones(len(m.t), bool)) if copy == 0 else tracking_noise(m, rng)
@@ -66,10 +74,20 @@ def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray]:
             for k in np.flatnonzero(keep):
                 t = float(m.t[k])
                 feats.add(t, hand[k], chest[k])
-                if m.transfer_time - TRAIN_WINDOW_S <= t <= m.transfer_time:
-                    xs.append(feats.vector(m.robot_position))
-                    ys.append(m.reference_otp - hand[k])
-    return np.array(xs), np.array(ys)
+                if m.transfer_time - TTT_BEFORE_S <= t <= m.transfer_time + TTT_AFTER_S:
+                    x = feats.vector(m.robot_position)
+                    xt.append(x)
+                    ts.append([min(m.transfer_time - t, TTT_CLIP_S)])
+                    if t <= m.transfer_time and t >= m.transfer_time - TRAIN_WINDOW_S:
+                        xs.append(x)
+                        ys.append(m.reference_otp - hand[k])
+    return np.array(xs), np.array(ys), np.array(xt), np.array(ts)
+
+
+def train_both(motions, seed: int) -> tuple[Mlp, Mlp]:
+    """The OTP ensemble and the time-to-transfer ensemble, trained on ``motions``."""
+    x, y, xt, ts = samples(motions)
+    return train(x, y, seed=seed), train(xt, ts, seed=seed + TTT_SEED_OFFSET, epochs=TTT_EPOCHS)
 
 
 def tracking_noise(m, rng: np.random.Generator):
@@ -87,16 +105,16 @@ def tracking_noise(m, rng: np.random.Generator):
     return hand, chest, rng.random(n) >= LOST_SHARE
 
 
-def train(x: np.ndarray, y: np.ndarray, seed: int = SEED) -> Mlp:
+def train(x: np.ndarray, y: np.ndarray, seed: int = SEED, epochs: int = EPOCHS) -> Mlp:
     """An ensemble of MEMBERS MLPs fitted to ``y = mlp(x)``, member j from seed ``seed + j``
     (its initial weights and batch order)."""
     mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
-    members = [_train_one((x - mean) / scale, y, np.random.default_rng(seed + j)) for j in range(MEMBERS)]
+    members = [_train_one((x - mean) / scale, y, np.random.default_rng(seed + j), epochs) for j in range(MEMBERS)]
     layers = tuple((np.stack([m[i] for m in members]), np.stack([m[i + 1] for m in members])) for i in range(0, len(members[0]), 2))
     return Mlp(mean, scale, layers)
 
 
-def _train_one(xn: np.ndarray, y: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
+def _train_one(xn: np.ndarray, y: np.ndarray, rng: np.random.Generator, epochs: int) -> list[np.ndarray]:
     """[W1, b1, W2, b2, W3, b3] of one MLP, by Adam on the mean squared error."""
     sizes = (xn.shape[1], HIDDEN, HIDDEN, y.shape[1])
     params = []
@@ -106,7 +124,7 @@ def _train_one(xn: np.ndarray, y: np.ndarray, rng: np.random.Generator) -> list[
     m1 = [np.zeros_like(p) for p in params]
     m2 = [np.zeros_like(p) for p in params]
     step = 0
-    for _ in range(EPOCHS):
+    for _ in range(epochs):
         order = rng.permutation(len(xn))
         for s in range(0, len(order), BATCH):
             b = order[s : s + BATCH]
@@ -168,9 +186,9 @@ def spread_samples(weights: Path, motions) -> tuple[np.ndarray, np.ndarray, np.n
     return np.array(err), np.array(mode), np.array(std)
 
 
-def save_weights(mlp: Mlp, workdir: Path, spread: SpreadModel | None = None) -> Path:
+def save_weights(nets: tuple[Mlp, Mlp], workdir: Path, spread: SpreadModel | None = None) -> Path:
     path = workdir / f"weights_{len(list(workdir.iterdir()))}.npz"  # a new file each time: weights are cached by file
-    mlp.save(path, {}, spread)
+    nets[0].save(path, {}, spread, nets[1])
     return path
 
 
@@ -194,8 +212,9 @@ def headline(motion_scores: list) -> dict:
     }
 
 
-def fit(folder: Path) -> tuple[Mlp, SpreadModel, dict]:
-    """The shipped MLP (trained on all of 0-249), its spread model and their provenance."""
+def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
+    """The shipped networks (OTP, time to transfer; trained on all of 0-249), the spread model
+    and their provenance."""
     motions = [load_motion(p) for p in find_motion_files([folder])]
     motions = [m for m in motions if m.valid and m.chest is not None]
     dev = [m for m in motions if motion_index(m) < HELD_OUT_FROM]
@@ -204,15 +223,15 @@ def fit(folder: Path) -> tuple[Mlp, SpreadModel, dict]:
     folds = np.array_split(order, FOLDS)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        folded = []  # each fold's weights and the motions of 0-249 it did not see
+        folded = []  # each fold's networks, their weights file and the motions of 0-249 they did not see
         for k, fold in enumerate(folds):
             test = set(fold.tolist())
-            mlp = train(*samples([m for i, m in enumerate(dev) if i not in test]), seed=SEED + 100 * (k + 1))
-            folded.append((save_weights(mlp, work), [dev[i] for i in sorted(test)]))
-        spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(w, ms) for w, ms in folded))))
-        cv_scores = [s for w, ms in folded for s in scores(save_weights(load_mlp(w), work, spread), ms)]
-        mlp = train(*samples(dev), seed=SEED)
-        held = headline(scores(save_weights(mlp, work, spread), held_out))
+            nets = train_both([m for i, m in enumerate(dev) if i not in test], seed=SEED + 100 * (k + 1))
+            folded.append((nets, save_weights(nets, work), [dev[i] for i in sorted(test)]))
+        spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(w, ms) for _, w, ms in folded))))
+        cv_scores = [s for nets, _, ms in folded for s in scores(save_weights(nets, work, spread), ms)]
+        nets = train_both(dev, seed=SEED)
+        held = headline(scores(save_weights(nets, work, spread), held_out))
     cv = headline(cv_scores)
     prov = {
         "data": f"{folder.name}: {len(dev)} valid motions with index < {HELD_OUT_FROM} trained on, "
@@ -221,6 +240,8 @@ def fit(folder: Path) -> tuple[Mlp, SpreadModel, dict]:
         "seed": SEED,
         "model": f"{MEMBERS} MLPs {len(FEATURE_NAMES)}-{HIDDEN}-{HIDDEN}-3 averaged, tanh; Adam lr {LEARNING_RATE}, L2 {L2}, "
                  f"{EPOCHS} epochs of batches of {BATCH}; targets OTP - hand over the last {TRAIN_WINDOW_S} s",
+        "time_to_transfer_model": f"the same with 1 output, {TTT_EPOCHS} epochs, seeds + {TTT_SEED_OFFSET}; target the time to "
+                                  f"the transfer clipped at {TTT_CLIP_S} s, from {TTT_BEFORE_S} s before it to {TTT_AFTER_S} s after",
         "augmentation": f"{NOISY_COPIES} copies of each motion: hand noise {HAND_NOISE_M} m, chest drift {CHEST_DRIFT_M} m "
                         f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped",
         "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share})",
@@ -231,7 +252,7 @@ def fit(folder: Path) -> tuple[Mlp, SpreadModel, dict]:
         "held_out_250-299": held,
         "numpy": np.__version__,
     }
-    return mlp, spread, prov
+    return nets, spread, prov
 
 
 def main(argv: list[str]) -> None:
@@ -242,8 +263,8 @@ def main(argv: list[str]) -> None:
         out = Path(args[i + 1])
         del args[i : i + 2]
     folder = Path(args[0]) if args else Path(__file__).resolve().parents[2] / "shared/datasets/dynamic-handover/dev"
-    mlp, spread, prov = fit(folder)
-    mlp.save(out, prov, spread)
+    (mlp, ttt), spread, prov = fit(folder)
+    mlp.save(out, prov, spread, ttt)
     print(f"wrote {out}")
     print(f"5-fold CV on 0-{HELD_OUT_FROM - 1}: {prov['cv_0-249']}")
     print(f"held out {HELD_OUT_FROM}-299: {prov['held_out_250-299']}")

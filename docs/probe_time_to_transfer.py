@@ -21,7 +21,7 @@ import fit_learned as fl
 from otpviz.evaluation.datasets import find_motion_files, load_motion
 from otpviz.prediction.learned import Mlp, ReachFeatures
 
-fl.EPOCHS = 60
+EPOCHS = 60
 LEADS_S = (0.5, 0.2)
 BLUR_S = 0.25
 
@@ -81,7 +81,7 @@ def main(argv: list[str]) -> None:
             test = np.isin(ids[:, 0], fold)
             extra = []
             if variant.startswith("+ estimated"):
-                estimate = predict(fl.train(x[~test], ttt[~test, None], seed=50 + k), x)[:, 0]
+                estimate = predict(fl.train(x[~test], ttt[~test, None], seed=50 + k, epochs=EPOCHS), x)[:, 0]
                 ttt_err.append(np.abs(estimate[test] - ttt[test]))
                 extra = [estimate]
             elif variant.startswith("+ true time,"):
@@ -89,7 +89,7 @@ def main(argv: list[str]) -> None:
             elif variant.startswith("+ true"):
                 extra = [ttt]
             xv = np.column_stack([x, *extra])
-            pred[test] = predict(fl.train(xv[~test], y[~test], seed=k), xv[test])
+            pred[test] = predict(fl.train(xv[~test], y[~test], seed=k, epochs=EPOCHS), xv[test])
         line = f"{variant:32s} {lead_hits(pred, y, ttt, ids)}"
         if ttt_err:
             e = np.concatenate(ttt_err)

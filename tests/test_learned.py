@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from otpviz.types import Phase
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
-from otpviz.prediction.learned import FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, load_mlp, load_spread, provenance
+from otpviz.prediction.learned import FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, load_mlp, load_spread, load_time_to_transfer, provenance
 
 
 def test_features_of_a_hand_moving_at_constant_velocity_before_a_still_chest():
@@ -93,12 +94,11 @@ def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
 
     motions = [load_motion(f) for f in find_motion_files([dev_set])]
     dev = [m for m in motions if m.valid and m.chest is not None and fl.motion_index(m) < fl.HELD_OUT_FROM]
-    trained = fl.train(*fl.samples(dev), seed=fl.SEED)
-    shipped = load_mlp(LEARNED_WEIGHTS)
-    np.testing.assert_allclose(trained.mean, shipped.mean, rtol=1e-9)
-    for (w, b), (w0, b0) in zip(trained.layers, shipped.layers, strict=True):
-        np.testing.assert_allclose(w, w0, rtol=1e-6, atol=1e-9)
-        np.testing.assert_allclose(b, b0, rtol=1e-6, atol=1e-9)
+    for trained, shipped in zip(fl.train_both(dev, seed=fl.SEED), (load_mlp(LEARNED_WEIGHTS), load_time_to_transfer(LEARNED_WEIGHTS)), strict=True):
+        np.testing.assert_allclose(trained.mean, shipped.mean, rtol=1e-9)
+        for (w, b), (w0, b0) in zip(trained.layers, shipped.layers, strict=True):
+            np.testing.assert_allclose(w, w0, rtol=1e-6, atol=1e-9)
+            np.testing.assert_allclose(b, b0, rtol=1e-6, atol=1e-9)
     assert CONFIGS["learned"].weights_file == ""  # the config uses the shipped file
 
 
@@ -122,6 +122,51 @@ def test_a_snap_and_a_dropped_frame_do_not_throw_the_walking_prior_off():
         later = [np.linalg.norm(s.integrated - by_t[s.t]) for s in steps if s.t > m.t[k + 5] and s.integrated is not None]
         assert later and max(later) < 0.02  # 4.6 cm with the snap not left out
     assert np.linalg.norm(clean[-1].integrated - m.reference_otp) < 0.03
+
+
+def _with_time_to_transfer(tmp_path, seconds: float | None) -> str:
+    """The shipped weights, with a time-to-transfer network that always says ``seconds`` (None:
+    without one)."""
+    mlp = load_mlp(LEARNED_WEIGHTS)
+    ttt = None
+    if seconds is not None:
+        ttt = load_time_to_transfer(LEARNED_WEIGHTS)
+        (w, b) = ttt.layers[-1]
+        ttt = type(ttt)(ttt.mean, ttt.scale, (*ttt.layers[:-1], (w * 0.0, b * 0.0 + seconds)))
+    path = tmp_path / f"ttt_{seconds}.npz"
+    mlp.save(path, {}, load_spread(LEARNED_WEIGHTS), ttt)
+    return str(path)
+
+
+def test_a_walking_reach_ends_when_the_time_to_transfer_runs_out(tmp_path):
+    """The end of a walker's reach is the time-to-transfer network's: a network that always says
+    "now" ends it at the first step with the hand within end_near_robot_m of the robot; one that
+    always says "in 1 s" never ends it; without one, the end is extended's (and with the linear
+    prior alone, learned is extended, step for step)."""
+    from test_extended import walking_take
+
+    m = walking_take()
+
+    def run(weights, **kw):
+        cfg = resolve_configs([f"learned:weights_file={weights}" + "".join(f",{k}={v}" for k, v in kw.items())])[0]
+        pred = make_predictor(cfg, m.robot_position, m.human_position)
+        return [pred.update(float(t), m.hand[k], m.chest[k]) for k, t in enumerate(m.t)], cfg
+
+    now, cfg = run(_with_time_to_transfer(tmp_path, -0.5))
+    near = np.hypot(m.hand[:, 0] - m.robot_position[0], m.hand[:, 1] - m.robot_position[1]) <= cfg.end_near_robot_m
+    k_end = next(k for k, s in enumerate(now) if s.phase is Phase.ENDED)
+    assert k_end == int(np.argmax(near)) and now[k_end].t0 is not None
+    np.testing.assert_allclose(now[k_end].integrated, m.hand[k_end])
+    later, _ = run(_with_time_to_transfer(tmp_path, 1.0))
+    assert all(s.phase is not Phase.ENDED for s in later)
+    fallback, _ = run(_with_time_to_transfer(tmp_path, None), mlp_share=0)
+    extended = make_predictor(CONFIGS["extended"], m.robot_position, m.human_position)
+    for s, k in zip(fallback, range(len(m.t))):
+        e = extended.update(float(m.t[k]), m.hand[k], m.chest[k])
+        assert s.phase is e.phase and (s.integrated is None) == (e.integrated is None)
+        if e.integrated is not None:
+            np.testing.assert_allclose(s.integrated, e.integrated, atol=1e-12)
+    assert fallback[-1].phase is Phase.ENDED
 
 
 def _fit_learned():

@@ -2,9 +2,11 @@
 
 What the MLP sees is only what the depth pipeline gives a predictor: the hand and the chest, with
 their recent history (:class:`ReachFeatures`). It predicts OTP - hand; the walking prior is the
-mean of that and ``extended``'s linear prior (``mlp_share``). Everything else (walking or standing,
-the standing person's minimum-jerk reach, the end test) is ``extended``'s. Each step also gives
-its 90 % region (:class:`SpreadModel`), calibrated on dev by cross-validation.
+mean of that and ``extended``'s linear prior (``mlp_share``). A walking person's reach ends when
+a second MLP on the same features says the transfer is due (its time-to-transfer estimate reaches
+``end_ttt_s``). Everything else (walking or standing, the standing person's minimum-jerk reach) is
+``extended``'s. Each step also gives its 90 % region (:class:`SpreadModel`), calibrated on dev by
+cross-validation.
 
 Inference is numpy only; the weights are package data in ``.npz`` (no pickle), written with their
 provenance by ``docs/fit_learned.py``. Robot frame, meters and seconds throughout.
@@ -49,11 +51,17 @@ class LearnedConfig(ExtendedConfig):
     #: dev renders (seeds 0, 2) the MLP alone got 48-49 % in the coarse box end to end (the
     #: linear prior 61 %) and half of each 60-63 %, with the lead figures as good or better
     mlp_share: float = 0.5
+    #: a walking person's reach ends once the estimated time to the transfer is this short (s);
+    #: on cross-validated dev 0-249, 0.0 s put 84.4 % of the ends inside 10 cm (0.03 s: 83.1 %,
+    #: -0.03 s: 79.0 %). Weights without a time-to-transfer network fall back on extended's end test
+    end_ttt_s: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not 0.0 <= self.mlp_share <= 1.0:
             raise ValueError(f"learned config {self.name!r}: mlp_share must be in 0..1, got {self.mlp_share}")
+        if not -1.0 <= self.end_ttt_s <= 2.0:
+            raise ValueError(f"learned config {self.name!r}: end_ttt_s must be in -1..2 s, got {self.end_ttt_s}")
         if self.weights_file:
             load_mlp(Path(self.weights_file))  # a missing or corrupt file is a one-line error here, not in a task
 
@@ -79,11 +87,27 @@ class Mlp:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return self.members(x).mean(axis=0)
 
-    def save(self, path: Path, provenance: dict, spread: SpreadModel | None = None) -> None:
-        arrays = {f"w{k}": w for k, (w, _) in enumerate(self.layers)} | {f"b{k}": b for k, (_, b) in enumerate(self.layers)}
+    def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        return ({f"{prefix}mean": self.mean, f"{prefix}scale": self.scale}
+                | {f"{prefix}w{k}": w for k, (w, _) in enumerate(self.layers)}
+                | {f"{prefix}b{k}": b for k, (_, b) in enumerate(self.layers)})
+
+    def save(self, path: Path, provenance: dict, spread: SpreadModel | None = None, time_to_transfer: Mlp | None = None) -> None:
+        """This MLP (OTP - hand), optionally with the spread model and the time-to-transfer MLP."""
+        arrays = self.arrays()
         if spread is not None:
             arrays |= {"spread_sigma": spread.sigma_m, "spread_scale_90": np.float64(spread.scale_90)}
-        np.savez(path, mean=self.mean, scale=self.scale, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
+        if time_to_transfer is not None:
+            arrays |= time_to_transfer.arrays(TTT_PREFIX)
+        np.savez(path, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
+
+
+TTT_PREFIX = "ttt_"  # the time-to-transfer MLP's arrays in a weights file
+
+
+def _read_mlp(f, prefix: str = "") -> Mlp:
+    n = sum(1 for k in f.files if k.startswith(f"{prefix}w"))
+    return Mlp(f[f"{prefix}mean"], f[f"{prefix}scale"], tuple((f[f"{prefix}w{k}"], f[f"{prefix}b{k}"]) for k in range(n)))
 
 
 #: the modes of a step the spread tells apart (rows of SpreadModel.sigma_m)
@@ -117,7 +141,12 @@ def load_spread(path: Path) -> SpreadModel | None:
     return _load_file(path)[1]
 
 
-def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None]:
+def load_time_to_transfer(path: Path) -> Mlp | None:
+    """The time-to-transfer MLP (features -> s, clipped at 1.5 s) in ``path``; None if it has none."""
+    return _load_file(path)[2]
+
+
+def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None, Mlp | None]:
     path = Path(path).resolve()
     try:
         stat = path.stat()
@@ -127,20 +156,23 @@ def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None]:
 
 
 @lru_cache(maxsize=4)
-def _load(path: str, _mtime_ns: int, _size: int) -> tuple[Mlp, SpreadModel | None]:
+def _load(path: str, _mtime_ns: int, _size: int) -> tuple[Mlp, SpreadModel | None, Mlp | None]:
     try:
         with np.load(path, allow_pickle=False) as f:
-            n = sum(1 for k in f.files if k.startswith("w"))
-            mlp = Mlp(f["mean"], f["scale"], tuple((f[f"w{k}"], f[f"b{k}"]) for k in range(n)))
+            mlp = _read_mlp(f)
             spread = SpreadModel(f["spread_sigma"], float(f["spread_scale_90"])) if "spread_sigma" in f.files else None
+            ttt = _read_mlp(f, TTT_PREFIX) if f"{TTT_PREFIX}mean" in f.files else None
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{path}: not learned-predictor weights ({exc})") from None
-    if n < 1 or mlp.mean.shape != (len(FEATURE_NAMES),) or mlp.layers[0][0].shape[1:2] != mlp.mean.shape or mlp.layers[-1][0].shape[2] != 3:
-        raise ValueError(f"{path}: weights for {mlp.mean.shape} features, expected {len(FEATURE_NAMES)}")
+    for net, n_out in ((mlp, 3), (ttt, 1)):
+        if net is not None and (not net.layers or net.mean.shape != (len(FEATURE_NAMES),)
+                                or net.layers[0][0].shape[1:2] != net.mean.shape or net.layers[-1][0].shape[2] != n_out):
+            raise ValueError(f"{path}: a network on {net.mean.shape} features, expected {len(FEATURE_NAMES)} features "
+                             f"and {n_out} output{'s' if n_out > 1 else ''}")
     if spread is not None and (spread.sigma_m.shape != (4, 3) or not np.isfinite(spread.sigma_m).all()
                                or (spread.sigma_m < 0).any() or not 0 < spread.scale_90 < 100):
         raise ValueError(f"{path}: bad spread model (sigma {spread.sigma_m.shape}, scale {spread.scale_90})")
-    return mlp, spread
+    return mlp, spread, ttt
 
 
 def provenance(path: Path = LEARNED_WEIGHTS) -> dict:
@@ -187,12 +219,13 @@ class LearnedPredictor(ExtendedPredictor):
     def __init__(self, config: LearnedConfig, robot_position, human_position) -> None:
         super().__init__(config, robot_position, human_position)
         weights = Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS
-        self.mlp, self.spread_model = load_mlp(weights), load_spread(weights)
+        self.mlp, self.spread_model, self.time_to_transfer = _load_file(weights)
         self.features = ReachFeatures(config.max_hand_speed_mps, config.max_rejected)
         #: what the latest step's spread was computed from: (mode, the walking prior's ensemble
         #: std in m); docs/fit_learned.py fits the spread model on these
         self.spread_inputs: tuple[int, np.ndarray] = (STANDING, np.zeros(3))
         self._ensemble_std: np.ndarray | None = None
+        self._x: np.ndarray | None = None  # this step's features, once the walking prior computed them
 
     def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray):
         self.features.add(t, hand, chest)
@@ -201,10 +234,19 @@ class LearnedPredictor(ExtendedPredictor):
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         share = self.config.mlp_share
-        members = self.mlp.members(self.features.vector(self.robot))
+        self._x = self.features.vector(self.robot)
+        members = self.mlp.members(self._x)
         self._ensemble_std = share * members.std(axis=0)
         learnt = hand + members.mean(axis=0)
         return share * learnt + (1.0 - share) * super()._walking_prior(hand, c, v_c)
+
+    def _walking_end(self, hand: np.ndarray, prediction: np.ndarray) -> bool:
+        """The transfer is now: near the robot (as extended's test), the estimated time to it has
+        run down to ``end_ttt_s``. Called right after the walking prior (its features)."""
+        if self.time_to_transfer is None:
+            return super()._walking_end(hand, prediction)
+        near = float(np.linalg.norm(self.robot[:2] - hand[:2])) <= self.config.end_near_robot_m
+        return near and float(self.time_to_transfer(self._x)[0]) <= self.config.end_ttt_s
 
     def _spread(self, walking: bool) -> np.ndarray | None:
         std = np.zeros(3) if self._ensemble_std is None else self._ensemble_std
