@@ -1,4 +1,4 @@
-"""Train the MLP of ``learned`` (otpviz/prediction/learned_weights.npz) on dev motions 0-249.
+"""Train the networks of ``learned`` (otpviz/prediction/learned_weights.npz) on dev motions 0-249.
 
     .venv/bin/python docs/fit_learned.py [DATASET] [--out F.npz]
 
@@ -10,7 +10,7 @@ layers of HIDDEN, Adam on the mean squared error with an L2 penalty, float64, fi
 same data give the same weights. Prints and stores in the weights file (``provenance``) the
 5-fold cross-validated figures of ``learned`` on 0-249 (folds by motion) and its figures on 250-299.
 
-A second ensemble, the same networks with one output trained TTT_EPOCHS, estimates the time to the
+A second ensemble, the same networks with one output trained for TTT_EPOCHS epochs, estimates the time to the
 transfer (s, clipped at TTT_CLIP_S) from the same features at every frame from TTT_BEFORE_S before
 the transfer to TTT_AFTER_S after it: ``learned`` ends a walking person's reach when it runs out.
 
@@ -244,7 +244,7 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
                                   f"the transfer clipped at {TTT_CLIP_S} s, from {TTT_BEFORE_S} s before it to {TTT_AFTER_S} s after",
         "augmentation": f"{NOISY_COPIES} copies of each motion: hand noise {HAND_NOISE_M} m, chest drift {CHEST_DRIFT_M} m "
                         f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped",
-        "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share})",
+        "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share}, end_ttt_s {LearnedConfig().end_ttt_s})",
         "features": list(FEATURE_NAMES),
         "spread": f"sigma per axis (rows walking, standing, ended, ensemble gain) = {np.round(spread.sigma_m, 4).tolist()} m, "
                   f"90 % region = {spread.scale_90:.3f} sigma; fitted on the cross-validated predictions of 0-249",

@@ -42,18 +42,19 @@ FEATURE_NAMES = (
 
 @dataclass(frozen=True)
 class LearnedConfig(ExtendedConfig):
-    """``extended``'s parameters, plus the MLP's weights file (empty: the shipped one)."""
+    """``extended``'s parameters, plus the weights file (empty: the shipped one), the MLP's share
+    of the walking prior and where the time to transfer ends a walking reach."""
 
     name: str = "learned"
-    description: str = "extended, its walking prior half an MLP learnt on dev motions (on the hand and chest)"
+    description: str = "extended, its walking prior half an MLP and its walking end a learnt time to transfer (on the hand and chest)"
     weights_file: str = ""
     #: the walking prior is this share of the MLP's and the rest extended's linear prior. On
     #: dev renders (seeds 0, 2) the MLP alone got 48-49 % in the coarse box end to end (the
     #: linear prior 61 %) and half of each 60-63 %, with the lead figures as good or better
     mlp_share: float = 0.5
-    #: a walking person's reach ends once the estimated time to the transfer is this short (s);
-    #: on cross-validated dev 0-249, 0.0 s put 84.4 % of the ends inside 10 cm (0.03 s: 83.1 %,
-    #: -0.03 s: 79.0 %). Weights without a time-to-transfer network fall back on extended's end test
+    #: a walking person's reach ends once the estimated time to the transfer is this short (s). In
+    #: a 5-fold CV on dev 0-249 (docs/learned.md) 0.0 s put 84.4 % of the ends inside 10 cm (0.03 s:
+    #: 83.1 %, -0.03 s: 79.0 %). Weights without a time-to-transfer network: extended's end test
     end_ttt_s: float = 0.0
 
     def __post_init__(self) -> None:
@@ -213,8 +214,9 @@ def _at(samples, t: float) -> np.ndarray:
 
 
 class LearnedPredictor(ExtendedPredictor):
-    """``extended``, whose walking prior is (partly) hand + mlp(features), each step with its
-    spread when the weights file has a spread model."""
+    """``extended``, whose walking prior is (partly) hand + mlp(features) and whose walking end
+    is the time-to-transfer MLP's, each step with its spread when the weights file has a spread
+    model."""
 
     def __init__(self, config: LearnedConfig, robot_position, human_position) -> None:
         super().__init__(config, robot_position, human_position)
