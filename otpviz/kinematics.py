@@ -28,3 +28,12 @@ def least_squares_velocity(samples) -> np.ndarray:
         return np.zeros(3)
     # sum(dt) == 0, so the position means drop out of the slope
     return np.array([sum(d * s[i] for d, s in zip(dts, samples)) / denom for i in (1, 2, 3)])
+
+
+def limit_speed(previous_m: np.ndarray, target_m: np.ndarray, dt_s: float, max_speed_mps: float) -> np.ndarray:
+    """``target_m``, or the point ``max_speed_mps * dt_s`` from ``previous_m`` towards it if it is
+    farther than that: a point that may not move faster than ``max_speed_mps``."""
+    step = target_m - previous_m
+    reach = max_speed_mps * max(dt_s, 0.0)
+    dist = float(np.linalg.norm(step))
+    return target_m.copy() if dist <= reach else previous_m + step * (reach / dist)

@@ -11,7 +11,7 @@ import pytest
 
 from otpviz.types import Phase
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
-from otpviz.prediction.learned import FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, load_mlp, load_spread, load_time_to_transfer, provenance
+from otpviz.prediction.learned import WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, load_mlp, load_spread, load_time_to_transfer, provenance
 
 
 def test_features_of_a_hand_moving_at_constant_velocity_before_a_still_chest():
@@ -122,6 +122,33 @@ def test_a_snap_and_a_dropped_frame_do_not_throw_the_walking_prior_off():
         later = [np.linalg.norm(s.integrated - by_t[s.t]) for s in steps if s.t > m.t[k + 5] and s.integrated is not None]
         assert later and max(later) < 0.02  # 4.6 cm with the snap not left out
     assert np.linalg.norm(clean[-1].integrated - m.reference_otp) < 0.03
+
+
+def test_the_walking_prior_moves_no_faster_than_its_limit():
+    """limit_speed in closed form, and in learned: a chest that jumps 0.5 m sideways (a body
+    track re-anchoring on the arm) moves the walking prior by max_prior_speed_mps * dt a frame."""
+    from otpviz.kinematics import limit_speed
+    from test_extended import walking_take
+
+    a, b = np.array([0.0, 0.0, 1.0]), np.array([0.3, 0.4, 1.0])  # 0.5 m apart
+    np.testing.assert_allclose(limit_speed(a, b, 0.1, 1.0), [0.06, 0.08, 1.0], atol=1e-12)  # 0.1 m along a -> b
+    np.testing.assert_allclose(limit_speed(a, b, 1.0, 1.0), b)  # within reach: unchanged
+    m = walking_take()
+    chest = m.chest.copy()
+    k = int(np.searchsorted(m.t, 1.2))
+    chest[k:] += [0.5, 0.0, 0.0]
+    top = {}
+    for limit in (1.0, 100.0):
+        pred = make_predictor(resolve_configs([f"learned:max_prior_speed_mps={limit}"])[0], m.robot_position, m.human_position)
+        priors = []  # (t, walking prior) of consecutive walking steps
+        for i, t in enumerate(m.t):
+            s = pred.update(float(t), m.hand[i], chest[i])
+            if s.static is not None and s.phase is not Phase.ENDED and pred.spread_inputs[0] == WALKING:
+                priors.append((s.t, s.static))
+        speeds = [np.linalg.norm(p1 - p0) / (t1 - t0) for (t0, p0), (t1, p1) in zip(priors, priors[1:])]
+        top[limit] = max(speeds)
+    assert 0.9 < top[1.0] <= 1.0 + 1e-9  # held at the limit ...
+    assert top[100.0] > 1.5  # ... where the jump alone moves it faster
 
 
 def _with_time_to_transfer(tmp_path, seconds: float | None) -> str:

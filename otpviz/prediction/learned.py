@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from otpviz.kinematics import least_squares_velocity
+from otpviz.kinematics import least_squares_velocity, limit_speed
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
 from otpviz.types import Phase
 
@@ -56,6 +56,11 @@ class LearnedConfig(ExtendedConfig):
     #: a 5-fold CV on dev 0-249 (docs/learned.md) 0.0 s put 84.4 % of the ends inside 10 cm (0.03 s:
     #: 83.1 %, -0.03 s: 79.0 %). Weights without a time-to-transfer network: extended's end test
     end_ttt_s: float = 0.0
+    #: the walking prior may not move faster than this (m/s): where the person will hand over
+    #: moves slowly, a faster jump is the tracking's. End to end on the dev renders 1 m/s gave
+    #: the coarse box +3-6 points and converged in 25-29 % of the movement instead of 46-50 %;
+    #: on CV 0-249 coarse +1, 0.5 s ahead -1 point
+    max_prior_speed_mps: float = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -63,6 +68,8 @@ class LearnedConfig(ExtendedConfig):
             raise ValueError(f"learned config {self.name!r}: mlp_share must be in 0..1, got {self.mlp_share}")
         if not -1.0 <= self.end_ttt_s <= 2.0:
             raise ValueError(f"learned config {self.name!r}: end_ttt_s must be in -1..2 s, got {self.end_ttt_s}")
+        if not 0.0 < self.max_prior_speed_mps <= 1000.0:
+            raise ValueError(f"learned config {self.name!r}: max_prior_speed_mps must be in (0, 1000], got {self.max_prior_speed_mps}")
         if self.weights_file:
             load_mlp(Path(self.weights_file))  # a missing or corrupt file is a one-line error here, not in a task
 
@@ -228,6 +235,7 @@ class LearnedPredictor(ExtendedPredictor):
         self.spread_inputs: tuple[int, np.ndarray] = (STANDING, np.zeros(3))
         self._ensemble_std: np.ndarray | None = None
         self._x: np.ndarray | None = None  # this step's features, once the walking prior computed them
+        self._prior: tuple[float, np.ndarray] | None = None  # (t, the walking prior then)
 
     def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray):
         self.features.add(t, hand, chest)
@@ -240,7 +248,11 @@ class LearnedPredictor(ExtendedPredictor):
         members = self.mlp.members(self._x)
         self._ensemble_std = share * members.std(axis=0)
         learnt = hand + members.mean(axis=0)
-        return share * learnt + (1.0 - share) * super()._walking_prior(hand, c, v_c)
+        prior = share * learnt + (1.0 - share) * super()._walking_prior(hand, c, v_c)
+        if self._prior is not None:
+            prior = limit_speed(self._prior[1], prior, self.t_last - self._prior[0], self.config.max_prior_speed_mps)
+        self._prior = (self.t_last, prior)
+        return prior
 
     def _walking_end(self, hand: np.ndarray, prediction: np.ndarray) -> bool:
         """The transfer is now: near the robot (as extended's test), the estimated time to it has
