@@ -244,7 +244,8 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
                                   f"the transfer clipped at {TTT_CLIP_S} s, from {TTT_BEFORE_S} s before it to {TTT_AFTER_S} s after",
         "augmentation": f"{NOISY_COPIES} copies of each motion: hand noise {HAND_NOISE_M} m, chest drift {CHEST_DRIFT_M} m "
                         f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped",
-        "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share}, end_ttt_s {LearnedConfig().end_ttt_s})",
+        "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share}, end_ttt_s {LearnedConfig().end_ttt_s}, "
+                        f"max_prior_speed_mps {LearnedConfig().max_prior_speed_mps})",
         "features": list(FEATURE_NAMES),
         "spread": f"sigma per axis (rows walking, standing, ended, ensemble gain) = {np.round(spread.sigma_m, 4).tolist()} m, "
                   f"90 % region = {spread.scale_90:.3f} sigma; fitted on the cross-validated predictions of 0-249",
