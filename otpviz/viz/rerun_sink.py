@@ -143,19 +143,15 @@ class RerunSink:
         self._logged += 1
         if not self._static_done:
             self._log_static(sf)
-        rec, obs = self.rec, sf.observation
-        rec.set_time("frame", sequence=obs.frame_number)
-        rec.set_time("sensor_time", duration=obs.t)
+        obs = sf.observation
+        times = frame_times(sf)
+        set_times(self.rec, times)
         self._span = [self._span[0] if self._span else (obs.frame_number, obs.t), (obs.frame_number, obs.t)]
-        if sf.reach_pct is not None:
-            rec.set_time("reach", sequence=int(round(sf.reach_pct)))
-        else:
-            rec.disable_timeline("reach")
         if (sf.reach_pct is not None) != self._on_reach:
             # what is logged on change only must be logged again on the reach timeline too
             self._on_reach = sf.reach_pct is not None
             self._box_states.clear()
-        self._log_images(sf)
+        self._log_images(sf, times)
         self._log_body(sf)
         self._log_hand(sf)
         for name in self.configs:
@@ -163,7 +159,7 @@ class RerunSink:
         self._log_events(sf)
         self._log_states(sf)
 
-    def _log_images(self, sf: SessionFrame) -> None:
+    def _log_images(self, sf: SessionFrame, times: dict) -> None:
         frame, rec = sf.frame, self.rec
         if frame is None or not self._heavy:
             return
@@ -179,8 +175,6 @@ class RerunSink:
                 media_type=rr.components.MediaType.PNG, meter=1.0 / frame.depth_scale,
                 colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35), static=True)
             self._depth_style_done = True
-        times = {"frame": ("sequence", sf.observation.frame_number), "sensor_time": ("duration", sf.observation.t),
-                 "reach": None if sf.reach_pct is None else ("sequence", int(round(sf.reach_pct)))}
         self._encoder.submit(times, depth, frame.color)
 
     def _log_color_camera(self, frame) -> None:
@@ -386,7 +380,7 @@ class ImageEncoder:
             self._log_next()
             logged = True
         if logged:
-            self._set_times(times)
+            set_times(self.rec, times)
 
     def close(self) -> None:
         """Log every frame still waiting (also after Ctrl-C: the file keeps what was processed)."""
@@ -399,18 +393,26 @@ class ImageEncoder:
         # set_time + log costs a third of a send_columns with the same times
         times, future = self._pending.popleft()
         png, jpg = future.result()
-        self._set_times(times)
+        set_times(self.rec, times)
         if png is not None:
             self.rec.log("world/camera/depth", rr.EncodedDepthImage.from_fields(blob=png))
         if jpg is not None:
             self.rec.log("world/color_camera/color", rr.EncodedImage(contents=jpg, media_type="image/jpeg"))
 
-    def _set_times(self, times: dict[str, tuple[str, float] | None]) -> None:
-        for name, time in times.items():
-            if time is None:
-                self.rec.disable_timeline(name)
-            else:
-                self.rec.set_time(name, **{time[0]: time[1]})
+def frame_times(sf: SessionFrame) -> dict[str, tuple[str, float] | None]:
+    """The frame's place on each timeline: name -> ("sequence" | "duration", value), or None
+    where it has none (``reach`` outside a reach)."""
+    return {"frame": ("sequence", sf.observation.frame_number), "sensor_time": ("duration", sf.observation.t),
+            "reach": None if sf.reach_pct is None else ("sequence", int(round(sf.reach_pct)))}
+
+
+def set_times(rec: rr.RecordingStream, times: dict[str, tuple[str, float] | None]) -> None:
+    """Log what follows at ``times`` (:func:`frame_times`)."""
+    for name, time in times.items():
+        if time is None:
+            rec.disable_timeline(name)
+        else:
+            rec.set_time(name, **{time[0]: time[1]})
 
 
 def _encode(depth: np.ndarray | None, color: np.ndarray | None) -> tuple[bytes | None, bytes | None]:
