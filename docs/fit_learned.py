@@ -61,26 +61,35 @@ def motion_index(motion) -> int:
     return int(motion.name.rsplit("_", 1)[1])
 
 
-def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(features, OTP - hand) over the training window of each motion, and of NOISY_COPIES copies
-    of it with depth tracking's errors simulated (:func:`tracking_noise`); then (features, time to
-    the transfer (N, 1)) over the time-to-transfer network's frames of the same copies."""
+def frames(motions, seed: int = SEED):
+    """(motion index, copy, motion, t, features, hand) at every frame a predictor would see of
+    each motion and of its NOISY_COPIES copies with depth tracking's errors simulated
+    (:func:`tracking_noise`; copy 0 is the motion as recorded). ``features`` is the
+    :class:`ReachFeatures` fed up to that frame."""
     rng = np.random.default_rng(seed)
-    xs, ys, xt, ts = [], [], [], []
-    for m in motions:
+    for j, m in enumerate(motions):
         for copy in range(1 + NOISY_COPIES):
             hand, chest, keep = (m.hand, m.chest, np.ones(len(m.t), bool)) if copy == 0 else tracking_noise(m, rng)
             feats = ReachFeatures()
             for k in np.flatnonzero(keep):
                 t = float(m.t[k])
                 feats.add(t, hand[k], chest[k])
-                if m.transfer_time - TTT_BEFORE_S <= t <= m.transfer_time + TTT_AFTER_S:
-                    x = feats.vector(m.robot_position)
-                    xt.append(x)
-                    ts.append([min(m.transfer_time - t, TTT_CLIP_S)])
-                    if t <= m.transfer_time and t >= m.transfer_time - TRAIN_WINDOW_S:
-                        xs.append(x)
-                        ys.append(m.reference_otp - hand[k])
+                yield j, copy, m, t, feats, hand[k]
+
+
+def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(features, OTP - hand) over the training window of each motion and its copies
+    (:func:`frames`); then (features, time to the transfer (N, 1)) over the time-to-transfer
+    network's frames of the same copies."""
+    xs, ys, xt, ts = [], [], [], []
+    for _, _, m, t, feats, hand in frames(motions, seed):
+        if m.transfer_time - TTT_BEFORE_S <= t <= m.transfer_time + TTT_AFTER_S:
+            x = feats.vector(m.robot_position)
+            xt.append(x)
+            ts.append([min(m.transfer_time - t, TTT_CLIP_S)])
+            if t <= m.transfer_time and t >= m.transfer_time - TRAIN_WINDOW_S:
+                xs.append(x)
+                ys.append(m.reference_otp - hand)
     return np.array(xs), np.array(ys), np.array(xt), np.array(ts)
 
 

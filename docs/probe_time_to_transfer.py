@@ -19,7 +19,7 @@ import numpy as np
 
 import fit_learned as fl
 from otpviz.evaluation.datasets import find_motion_files, load_motion
-from otpviz.prediction.learned import Mlp, ReachFeatures
+from otpviz.prediction.learned import Mlp
 
 EPOCHS = 60
 LEADS_S = (0.5, 0.2)
@@ -27,21 +27,14 @@ BLUR_S = 0.25
 
 
 def samples(motions, seed: int = fl.SEED):
-    """fit_learned.samples, with the time to transfer (s) and (motion, copy) of each row."""
-    rng = np.random.default_rng(seed)
+    """fit_learned's OTP rows, with the time to transfer (s) and (motion, copy) of each row."""
     x, y, ttt, ids = [], [], [], []
-    for j, m in enumerate(motions):
-        for copy in range(1 + fl.NOISY_COPIES):
-            hand, chest, keep = (m.hand, m.chest, np.ones(len(m.t), bool)) if copy == 0 else fl.tracking_noise(m, rng)
-            feats = ReachFeatures()
-            for k in np.flatnonzero(keep):
-                t = float(m.t[k])
-                feats.add(t, hand[k], chest[k])
-                if m.transfer_time - fl.TRAIN_WINDOW_S <= t <= m.transfer_time:
-                    x.append(feats.vector(m.robot_position))
-                    y.append(m.reference_otp - hand[k])
-                    ttt.append(m.transfer_time - t)
-                    ids.append((j, copy))
+    for j, copy, m, t, feats, hand in fl.frames(motions, seed):
+        if m.transfer_time - fl.TRAIN_WINDOW_S <= t <= m.transfer_time:
+            x.append(feats.vector(m.robot_position))
+            y.append(m.reference_otp - hand)
+            ttt.append(m.transfer_time - t)
+            ids.append((j, copy))
     return np.array(x), np.array(y), np.array(ttt), np.array(ids)
 
 

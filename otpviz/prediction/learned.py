@@ -1,4 +1,4 @@
-"""``learned``: ``extended`` whose walking prior is half a small MLP trained on dev motions.
+"""``learned``: ``extended`` whose walking prior and walking end are small MLPs trained on dev motions.
 
 What the MLP sees is only what the depth pipeline gives a predictor: the hand and the chest, with
 their recent history (:class:`ReachFeatures`). It predicts OTP - hand; the walking prior is the
@@ -77,7 +77,7 @@ class LearnedConfig(ExtendedConfig):
 @dataclass(frozen=True)
 class Mlp:
     """An ensemble of K MLPs (tanh hidden layers, a linear output) on standardized inputs:
-    ``mlp(x)`` is their mean, ``mlp.spread(x)`` their standard deviation. Layer k's weights are
+    ``mlp(x)`` is their mean, ``mlp.members(x)`` each one's output. Layer k's weights are
     (K, n_in, n_out) and its biases (K, n_out)."""
 
     mean: np.ndarray
