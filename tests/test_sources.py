@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 
 from otpviz.evaluation.datasets import DataError
+from otpviz.evaluation.recordings import TRUTH_REPLAYS, EvalSink
 from otpviz.geometry import CameraMount, Intrinsics, project
+from otpviz.prediction.configs import CONFIGS
+from otpviz.session import build_session, run
 from otpviz.sources import body as B
 from otpviz.sources.annotations import read_annotation, write_annotation
 from otpviz.sources.realsense import LiveSource, RecordingSource, RecordingWriter, SourceError
@@ -379,6 +382,40 @@ def test_a_dev_render_end_to_end(dev_set, tmp_path, otpviz):
     assert tr["reach_error_median_m"] < 0.03 and tr["body_error_median_m"] < 0.07
     ext = result["configs"]["extended"]
     assert ext["end_15cm"] == 1.0 and ext["lead"]["0.2"]["in_15cm"] == 1.0
+    assert "where the chain loses" in proc.stdout
+    assert set(result["truth_replays"]) == set(TRUTH_REPLAYS)
+    assert all(set(per) == {"extended"} for per in result["truth_replays"].values())
+
+
+@pytest.mark.slow
+def test_truth_replays_reproduce_the_session_then_swap_in_the_truth(dev_set, tmp_path, otpviz):
+    """Replayed with what the trackers gave, the predictors score as they did in the session;
+    with the true hand, a walking reach ends on the true hand."""
+    out = tmp_path / "m3.db3"
+    assert otpviz("synth", "--motion", dev_set / "motion_normal_3_skeleton.npz", "-o", out).returncode == 0
+    configs = [CONFIGS["extended"], CONFIGS["learned"], CONFIGS["fix+lin+tf"]]
+    ann = read_annotation(out)
+    sink = EvalSink([c.name for c in configs], transfer_time=ann.transfer_time)
+    with RecordingSource(out) as source:
+        run(source, build_session(configs, ann), [sink])
+    session = sink.scores(out.stem, ann.reference_otp, ann.transfer_time)
+    replayed = sink.replay(ann, configs, "tracked", "tracked", "tracked")
+    for c in session:  # the spread's hits differ: the session also counts the held steps of lost frames
+        a, b = session[c], replayed[c]
+        assert (a.end_time, a.lead, a.convergence) == (b.end_time, b.lead, b.convergence), c
+        np.testing.assert_array_equal(a.end_error, b.end_error)
+        np.testing.assert_array_equal(a.max_error, b.max_error)
+    tracked = np.isfinite(np.array(sink.hand)).all(axis=1)
+    assert 0 < (~tracked).sum() and tracked.sum() == len(replayed["extended"].trace.t)
+    true_hand = sink.replay(ann, configs, *TRUTH_REPLAYS["true hand"])["extended"]
+    k = int(np.flatnonzero(np.isclose(sink.times, true_hand.end_time))[0])
+    np.testing.assert_allclose(true_hand.end_error, np.abs(np.array(sink.hand_truth[k]) - ann.reference_otp))
+    assert not np.allclose(true_hand.end_error, session["extended"].end_error)
+    every = sink.replay(ann, configs, *TRUTH_REPLAYS["no tracker"])["extended"]
+    assert len(every.trace.t) == sink.frames
+    sink.chest_truth[5] = np.full(3, np.nan)  # no truth at a frame: no replay that needs it
+    assert sink.replay(ann, configs, *TRUTH_REPLAYS["true chest"]) is None
+    assert sink.replay(ann, configs, *TRUTH_REPLAYS["true hand"]) is not None
 
 
 def test_per_frame_ground_truth_in_sidecars(tmp_path):

@@ -10,18 +10,28 @@ from pathlib import Path
 
 import numpy as np
 
-from otpviz.evaluation.metrics import Trace, score_motion
-from otpviz.evaluation.runner import EvalResult, collect
+from otpviz.evaluation.datasets import Motion
+from otpviz.evaluation.metrics import MotionScore, Trace, score_motion
+from otpviz.evaluation.runner import EvalResult, collect, score_one
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import SessionFrame, build_session, run
 from otpviz.sidecars import DataError, check_transfer_time
-from otpviz.sources.annotations import read_annotation
+from otpviz.sources.annotations import Annotation, read_annotation
 from otpviz.sources.realsense import RECORDING_SUFFIXES, RecordingSource
 from otpviz.types import PredictionStep, TrackStatus
 
 
 #: the tracking figures' window before the reference transfer (the reach), s
 REACH_WINDOW_S = 1.0
+#: where the sidecar has the ground truth at every frame, the predictors are also replayed with
+#: it in place of a tracker's output, to show which stage of the chain loses the points:
+#: name -> (the hand, the chest: "tracked" or "truth"; the frames: "tracked" or "every")
+TRUTH_REPLAYS = {
+    "true chest": ("tracked", "truth", "tracked"),
+    "true hand": ("truth", "tracked", "tracked"),
+    "true hand and chest": ("truth", "truth", "tracked"),
+    "no tracker": ("truth", "truth", "every"),
+}
 
 
 @dataclass
@@ -33,6 +43,12 @@ class EvalSink:
     transfer_time: float | None = None
     steps: dict[str, list[PredictionStep]] = field(default_factory=dict)
     hand: list = field(default_factory=list)  # the tracked hand per frame, robot frame (m), NaN when lost
+    times: list[float] = field(default_factory=list)  # each frame's observation time, s
+    chest: list = field(default_factory=list)  # the body tracker's chest per frame (m), NaN without
+    hand_truth: list = field(default_factory=list)  # the sidecar's hand per frame (m), NaN without
+    chest_truth: list = field(default_factory=list)  # and its chest
+    #: TRUTH_REPLAYS name -> every configuration's score, where the sidecar allows them
+    replays: dict[str, dict[str, MotionScore]] = field(default_factory=dict)
     errors_m: list[float] = field(default_factory=list)
     reach_errors_m: list[float] = field(default_factory=list)
     body_errors_m: list[float] = field(default_factory=list)
@@ -66,6 +82,10 @@ class EvalSink:
         if sf.chest_truth is not None and obs.body_robot is not None:
             self.body_errors_m.append(float(np.linalg.norm(obs.body_robot - sf.chest_truth)))
         self.hand.append(np.full(3, np.nan) if lost or obs.position_robot is None else obs.position_robot)
+        self.times.append(obs.t)
+        self.chest.append(_or_nan(obs.body_robot))
+        self.hand_truth.append(_or_nan(sf.truth))
+        self.chest_truth.append(_or_nan(sf.chest_truth))
         for name in self.configs:
             self.steps.setdefault(name, []).append(sf.steps[name])
 
@@ -76,6 +96,25 @@ class EvalSink:
         hand = np.array(self.hand).reshape(-1, 3)
         return {c: score_motion(name, c, Trace.from_steps(self.steps.get(c, [])), reference_otp, transfer_time, hand)
                 for c in self.configs}
+
+    def replay(self, ann: Annotation, configs: list, hand: str, chest: str, frames: str) -> dict[str, MotionScore] | None:
+        """Every configuration's score with its predictor fed, at the frames the hand was tracked
+        (``frames="tracked"``) or at every frame, the tracked or the true hand and chest (see
+        TRUTH_REPLAYS); None where the truth asked for is missing at a frame."""
+        hands = {"tracked": np.array(self.hand), "truth": np.array(self.hand_truth)}
+        chests = {"tracked": np.array(self.chest), "truth": np.array(self.chest_truth)}
+        t, h, c = np.array(self.times), hands[hand].reshape(-1, 3), chests[chest].reshape(-1, 3)
+        tracked = np.isfinite(hands["tracked"].reshape(-1, 3)).all(axis=1)
+        keep = tracked if frames == "tracked" else np.ones(len(t), bool)
+        truth = [a for name, a in ((hand, h), (chest, c)) if name == "truth"]
+        if not len(t) or any(not np.isfinite(a).all() for a in truth):
+            return None
+        # as the session does: a repeated time (after a re-init) is not an observation
+        keep &= np.concatenate([[True], np.diff(t) > 0])
+        motion = Motion(name=ann.path.stem, t=t[keep], hand=h[keep], robot_position=ann.robot_position,
+                        human_position=ann.human_position, reference_otp=ann.reference_otp,
+                        transfer_time=ann.transfer_time, chest=c[keep])
+        return score_one(motion, configs)
 
     def merge(self, other: EvalSink) -> None:
         """Pool another recording's tracking figures into these."""
@@ -145,8 +184,10 @@ def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Non
         raise DataError(f"{path}: no depth frames to score")
     check_transfer_time(ann.transfer_time, *sink.span_s, ann.path)
     scores = sink.scores(path.stem, ann.reference_otp, ann.transfer_time)
-    sink.steps.clear()  # scored here: the steps need not travel back from a worker
-    sink.hand.clear()
+    replays = {name: sink.replay(ann, configs, *spec) for name, spec in TRUTH_REPLAYS.items()}
+    sink.replays = {name: r for name, r in replays.items() if r is not None}
+    for per_frame in (sink.steps, sink.hand, sink.times, sink.chest, sink.hand_truth, sink.chest_truth):
+        per_frame.clear()  # scored here: what was fed need not travel back from a worker
     return scores, sink
 
 
@@ -170,4 +211,13 @@ def evaluate_recordings(
     # tracking figures need ground truth; sidecars of real recordings have none
     if tracking.errors_m:
         result.tracking = tracking.tracking() | {"recordings": per_recording}
+    # replays only where every scored recording has them: figures over a subset would mislead
+    failed = {f.index for f in failures}
+    scored = [r[1] for k, r in enumerate(per_item) if r is not None and k not in failed]
+    replays = [name for name in TRUTH_REPLAYS if scored and all(name in s.replays for s in scored)]
+    result.truth_replays = {name: {c.name: [s.replays[name][c.name] for s in scored] for c in configs} for name in replays}
     return result
+
+
+def _or_nan(x) -> np.ndarray:
+    return np.full(3, np.nan) if x is None else np.asarray(x, float)

@@ -42,6 +42,7 @@ def format_table(result: EvalResult) -> str:
     for name, s in summary.items():
         if s["spread_coverage_90"] is not None:
             lines.append(f"{name}: its predicted 90 % region held the reference OTP in {100 * s['spread_coverage_90']:.1f} % of frames")
+    lines += _truth_replay_lines(result)
     tr = result.tracking
     if tr is not None:
         lines.append(
@@ -69,6 +70,29 @@ def format_table(result: EvalResult) -> str:
                     f"{100 * r['error_p95_m']:5.1f} cm, {r['lost_frames']}/{r['frames']} frames lost"
                 )
     return "\n".join(lines)
+
+
+def _truth_replay_lines(result: EvalResult) -> list[str]:
+    """Each configuration end to end and replayed with the sidecar's ground truth in place of a
+    tracker's output: which stage of the chain loses the points."""
+    if not result.truth_replays:
+        return []
+    js = result.to_json()
+    rows = [("end to end", js["configs"])] + list(js["truth_replays"].items())
+    width = max(len(name) for name, _ in rows)
+    lines = ["where the chain loses: the predictors replayed with the recordings' ground truth "
+             "in place of the trackers' output (% of motions)",
+             f"  {'config':12} {'inputs':{width}}  coarse  end 10 15  lead 0.2s 10 15  lead 0.5s 10 15  converged 15cm median"]
+    for config in result.configs:
+        for name, per in rows:
+            s = per[config]
+            lines.append(
+                f"  {config:12} {name:{width}}  {_pct(s['coarse_box']['all'])}    {_pct(s['end_10cm'])} {_pct(s['end_15cm'])}"
+                f"            {_pct(s['lead']['0.2']['in_10cm'])} {_pct(s['lead']['0.2']['in_15cm'])}"
+                f"            {_pct(s['lead']['0.5']['in_10cm'])} {_pct(s['lead']['0.5']['in_15cm'])}"
+                f"                   {_pct(s['convergence_15cm_median'])}"
+            )
+    return lines
 
 
 CSV_FIELDS = [

@@ -31,6 +31,9 @@ class EvalResult:
     scores: dict[str, list[MotionScore]]
     skipped: list[str]  # the motions (or recordings) marked invalid, by name
     tracking: dict | None = None  # end-to-end runs with ground truth: the tracker's figures
+    #: end-to-end runs with ground truth at every frame: recordings.TRUTH_REPLAYS name -> config
+    #: -> the scores with the truth in place of a tracker's output (in the order of ``scores``)
+    truth_replays: dict[str, dict[str, list[MotionScore]]] = field(default_factory=dict)
     failures: list = field(default_factory=list)  # items that could not be scored: parallel.Failure
 
     @property
@@ -50,6 +53,8 @@ class EvalResult:
         }
         if self.tracking is not None:
             out["tracking"] = self.tracking
+        if self.truth_replays:
+            out["truth_replays"] = {name: {c: summarize(s) for c, s in per.items()} for name, per in self.truth_replays.items()}
         return out
 
 
