@@ -8,7 +8,8 @@ tracking's errors simulated; features computed as the predictor computes them
 (:class:`ReachFeatures`, frame by frame). Plain numpy: an ensemble of MEMBERS networks of two tanh
 layers of HIDDEN, Adam on the mean squared error with an L2 penalty, float64, fixed seeds, so the
 same data give the same weights. Prints and stores in the weights file (``provenance``) the
-5-fold cross-validated figures of ``learned`` on 0-249 (folds by motion) and its figures on 250-299.
+5-fold cross-validated figures of ``learned`` on 0-249 (folds by motion; each fold's networks and
+linear prior fitted on the other folds) and its figures on 250-299.
 
 A second ensemble, the same networks with one output trained for TTT_EPOCHS epochs, estimates the time to the
 transfer (s, clipped at TTT_CLIP_S) from the same features at every frame from TTT_BEFORE_S before
@@ -27,10 +28,12 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from fit_extended import fit as fit_linear_prior
 
 from otpviz.evaluation.datasets import find_motion_files, load_motion
 from otpviz.evaluation.metrics import summarize
 from otpviz.evaluation.runner import evaluate
+from otpviz.prediction.extended import ExtendedConfig
 from otpviz.prediction.learned import (
     FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, Mlp, ReachFeatures, SpreadModel,
 )
@@ -177,12 +180,18 @@ def fit_spread(err: np.ndarray, mode: np.ndarray, ensemble_std: np.ndarray) -> S
     return SpreadModel(sigma, float(np.quantile(radius, SPREAD_COVERAGE)))
 
 
-def spread_samples(weights: Path, motions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(error (N, 3) m, mode (N,), ensemble std (N, 3) m) of ``learned`` with these weights at
-    every step from its first output to its end, pooled over ``motions``."""
+def config(weights: Path, walking_weights: tuple | None = None) -> LearnedConfig:
+    """``learned`` with these weights, and with this linear prior (default: ``extended``'s)."""
+    cfg = replace(LearnedConfig(), weights_file=str(weights))
+    return cfg if walking_weights is None else replace(cfg, walking_weights=walking_weights)
+
+
+def spread_samples(cfg: LearnedConfig, motions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(error (N, 3) m, mode (N,), ensemble std (N, 3) m) of ``learned`` so configured at every
+    step from its first output to its end, pooled over ``motions``."""
     err, mode, std = [], [], []
     for m in motions:
-        p = LearnedPredictor(replace(LearnedConfig(), weights_file=str(weights)), m.robot_position, m.human_position)
+        p = LearnedPredictor(cfg, m.robot_position, m.human_position)
         for k, t in enumerate(m.t):
             s = p.update(float(t), m.hand[k], m.chest[k])
             if s.integrated is None:
@@ -201,9 +210,8 @@ def save_weights(nets: tuple[Mlp, Mlp], workdir: Path, spread: SpreadModel | Non
     return path
 
 
-def scores(weights: Path, motions) -> list:
-    """Each motion's protocol score for ``learned`` with these weights."""
-    cfg = replace(LearnedConfig(), weights_file=str(weights))
+def scores(cfg: LearnedConfig, motions) -> list:
+    """Each motion's protocol score for ``learned`` so configured."""
     return evaluate(motions, [cfg]).scores[cfg.name]
 
 
@@ -232,20 +240,25 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
     folds = np.array_split(order, FOLDS)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        folded = []  # each fold's networks, their weights file and the motions of 0-249 they did not see
+        # each fold's networks, its linear prior (extended's, refitted: the shipped one saw every
+        # fold) and the motions of 0-249 they did not see
+        folded = []
         for k, fold in enumerate(folds):
             test = set(fold.tolist())
-            nets = train_both([m for i, m in enumerate(dev) if i not in test], seed=SEED + 100 * (k + 1))
-            folded.append((nets, save_weights(nets, work), [dev[i] for i in sorted(test)]))
-        spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(w, ms) for _, w, ms in folded))))
-        cv_scores = [s for nets, _, ms in folded for s in scores(save_weights(nets, work, spread), ms)]
+            train_on = [m for i, m in enumerate(dev) if i not in test]
+            nets = train_both(train_on, seed=SEED + 100 * (k + 1))
+            prior = tuple(map(tuple, fit_linear_prior(train_on, ExtendedConfig())))
+            folded.append((nets, prior, config(save_weights(nets, work), prior), [dev[i] for i in sorted(test)]))
+        spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(c, ms) for _, _, c, ms in folded))))
+        cv_scores = [s for nets, prior, _, ms in folded for s in scores(config(save_weights(nets, work, spread), prior), ms)]
         nets = train_both(dev, seed=SEED)
-        held = headline(scores(save_weights(nets, work, spread), held_out))
+        held = headline(scores(config(save_weights(nets, work, spread)), held_out))
     cv = headline(cv_scores)
     prov = {
         "data": f"{folder.name}: {len(dev)} valid motions with index < {HELD_OUT_FROM} trained on, "
                 f"{len(held_out)} from {HELD_OUT_FROM} on held out",
-        "split": f"{FOLDS}-fold cross-validation by motion on the trained ones (permutation seed {SEED})",
+        "split": f"{FOLDS}-fold cross-validation by motion on the trained ones (permutation seed {SEED}; each fold's linear "
+                 "prior refitted on its training motions)",
         "seed": SEED,
         "model": f"{MEMBERS} MLPs {len(FEATURE_NAMES)}-{HIDDEN}-{HIDDEN}-3 averaged, tanh; Adam lr {LEARNING_RATE}, L2 {L2}, "
                  f"{EPOCHS} epochs of batches of {BATCH}; targets OTP - hand over the last {TRAIN_WINDOW_S} s",
