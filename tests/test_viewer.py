@@ -380,8 +380,14 @@ def test_eval_dashboard(tmp_path, otpviz):
     # on recordings, the tracking figures come along
     proc = otpviz("eval", BUNDLED, "--rrd", tmp_path / "r.rrd")
     assert proc.returncode == 0, proc.stderr
-    (doc,) = chunks_by_path(tmp_path / "r.rrd")["/tracking"]
+    chunks = chunks_by_path(tmp_path / "r.rrd")
+    (doc,) = chunks["/tracking"]
     assert "error_median_m" in str(doc.to_record_batch().to_pylist()) and BUNDLED.stem in str(doc.to_record_batch().to_pylist())
+    # and where the chain loses: its sidecar has the true hand at every frame, not the chest
+    (doc,) = chunks["/replays"]
+    text = str(doc.to_record_batch().to_pylist())
+    assert "| paper | end to end |" in text and "| paper | true hand |" in text and "true chest" not in text
+    assert "paper, true hand" in str([c.to_record_batch().column("TextDocument:text").to_pylist() for c in chunks["/motion/figures"]])
 
 
 def _saturated(img) -> int:

@@ -72,26 +72,38 @@ def format_table(result: EvalResult) -> str:
     return "\n".join(lines)
 
 
-def _truth_replay_lines(result: EvalResult) -> list[str]:
-    """Each configuration end to end and replayed with the sidecar's ground truth in place of a
-    tracker's output: which stage of the chain loses the points."""
+#: the columns of the truth replays' table: (heading, the figure in a config's summary)
+REPLAY_COLUMNS = (
+    ("coarse", lambda s: s["coarse_box"]["all"]),
+    ("end 10", lambda s: s["end_10cm"]), ("end 15", lambda s: s["end_15cm"]),
+    ("0.2s 10", lambda s: s["lead"]["0.2"]["in_10cm"]), ("0.2s 15", lambda s: s["lead"]["0.2"]["in_15cm"]),
+    ("0.5s 10", lambda s: s["lead"]["0.5"]["in_10cm"]), ("0.5s 15", lambda s: s["lead"]["0.5"]["in_15cm"]),
+    ("conv 15", lambda s: s["convergence_15cm_median"]),
+)
+
+
+def truth_replay_rows(result: EvalResult) -> list[tuple[str, str, list[str]]]:
+    """(config, inputs, each REPLAY_COLUMNS figure in %) for each configuration end to end and
+    then replayed with the recordings' ground truth (``result.truth_replays``); [] without."""
     if not result.truth_replays:
         return []
     js = result.to_json()
-    rows = [("end to end", js["configs"])] + list(js["truth_replays"].items())
-    width = max(len(name) for name, _ in rows)
-    lines = ["where the chain loses: the predictors replayed with the recordings' ground truth "
-             "in place of the trackers' output (% of motions)",
-             f"  {'config':12} {'inputs':{width}}  coarse  end 10 15  lead 0.2s 10 15  lead 0.5s 10 15  converged 15cm median"]
-    for config in result.configs:
-        for name, per in rows:
-            s = per[config]
-            lines.append(
-                f"  {config:12} {name:{width}}  {_pct(s['coarse_box']['all'])}    {_pct(s['end_10cm'])} {_pct(s['end_15cm'])}"
-                f"            {_pct(s['lead']['0.2']['in_10cm'])} {_pct(s['lead']['0.2']['in_15cm'])}"
-                f"            {_pct(s['lead']['0.5']['in_10cm'])} {_pct(s['lead']['0.5']['in_15cm'])}"
-                f"                   {_pct(s['convergence_15cm_median'])}"
-            )
+    runs = [("end to end", js["configs"])] + list(js["truth_replays"].items())
+    return [(config, name, [_pct(f(per[config])).strip() for _, f in REPLAY_COLUMNS])
+            for config in result.configs for name, per in runs]
+
+
+def _truth_replay_lines(result: EvalResult) -> list[str]:
+    rows = truth_replay_rows(result)
+    if not rows:
+        return []
+    width = max(len(name) for _, name, _ in rows)
+    cw = max(len(c) for c, _, _ in rows)
+    lines = ["where the chain loses: the predictors replayed with the recordings' ground truth in place of "
+             "the trackers' output (% of motions; conv 15: converged into 15 cm, median % of the movement)",
+             f"  {'config':{cw}}  {'inputs':{width}}  " + "  ".join(h for h, _ in REPLAY_COLUMNS)]
+    for config, name, values in rows:
+        lines.append(f"  {config:{cw}}  {name:{width}}  " + "  ".join(f"{v:>{len(h)}}" for v, (h, _) in zip(values, REPLAY_COLUMNS)))
     return lines
 
 

@@ -20,6 +20,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from otpviz.evaluation.metrics import FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
+from otpviz.evaluation.report import REPLAY_COLUMNS, truth_replay_rows
 from otpviz.evaluation.runner import EvalResult
 from otpviz.viz.rerun_sink import BOXES
 from otpviz.viz.rrd_file import saved_rrd
@@ -35,7 +36,7 @@ def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
     # its own application: the viewer keeps one blueprint per application, and a session's
     # recording opened after a dashboard would otherwise show the dashboard's layout
     rec = rr.RecordingStream(DASHBOARD_APP, recording_id=f"otpviz-eval-{title}")
-    with saved_rrd(rec, path, dashboard_blueprint(list(parts.values()), result.tracking is not None)):
+    with saved_rrd(rec, path, dashboard_blueprint(list(parts.values()), result.tracking is not None, bool(result.truth_replays))):
         for name, part in parts.items():
             scores = result.scores[name]
             _movement(rec, part, scores)
@@ -45,6 +46,8 @@ def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
         if result.tracking is not None:
             rec.log("tracking", rr.TextDocument(tracking_markdown(result.tracking), media_type=rr.MediaType.MARKDOWN),
                     static=True)
+        if result.truth_replays:
+            rec.log("replays", rr.TextDocument(replays_markdown(result), media_type=rr.MediaType.MARKDOWN), static=True)
 
 
 def _movement(rec, part: str, scores) -> None:
@@ -114,8 +117,11 @@ def _browse(rec, parts: dict[str, str], result: EvalResult) -> None:
             end = None if trace is None or trace.end is None else trace.integrated[trace.end]
             rec.log(f"motion/otp/{part}/end", rr.Points3D(np.zeros((0, 3)) if end is None else [end], colors=color, radii=0.02,
                                                          labels=f"end ({name})"))
-            err = "-" if m.end_error is None else " / ".join(f"{100 * e:.1f}" for e in m.end_error)
-            lines.append(f"| {name} | {err} | {_yes(m.end_inside(0.10))} / {_yes(m.end_inside(0.15))} | {_yes(m.lead[0.2][0.15])} |")
+            runs = [(name, m)] + [(f"{name}, {inputs}", per[name][k]) for inputs, per in result.truth_replays.items()]
+            for label, score in runs:
+                err = "-" if score.end_error is None else " / ".join(f"{100 * e:.1f}" for e in score.end_error)
+                lines.append(f"| {label} | {err} | {_yes(score.end_inside(0.10))} / {_yes(score.end_inside(0.15))} "
+                             f"| {_yes(score.lead[0.2][0.15])} |")
         rec.log("motion/figures", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
 
 
@@ -146,10 +152,19 @@ def tracking_markdown(tracking: dict) -> str:
     return "\n".join(lines)
 
 
-def dashboard_blueprint(parts: list[str], tracking: bool = False) -> rrb.Blueprint:
+def replays_markdown(result: EvalResult) -> str:
+    """The truth replays' figures (``report.truth_replay_rows``) as a markdown table."""
+    lines = ["Each configuration end to end, then replayed with the recordings' ground truth in place of the "
+             "trackers' output (% of motions; conv 15: converged into 15 cm, median % of the movement).", "",
+             "| configuration | inputs | " + " | ".join(h for h, _ in REPLAY_COLUMNS) + " |", "|---" * (len(REPLAY_COLUMNS) + 2) + "|"]
+    lines += [f"| {config} | {inputs} | " + " | ".join(values) + " |" for config, inputs, values in truth_replay_rows(result)]
+    return "\n".join(lines)
+
+
+def dashboard_blueprint(parts: list[str], tracking: bool = False, replays: bool = False) -> rrb.Blueprint:
     """Per-axis error over the movement (a tab per configuration), the share inside the boxes over
     the movement and against lead time, the per-motion table, and for recordings the tracking
-    figures."""
+    figures and where the chain loses (the truth replays)."""
     error_tabs = [rrb.TimeSeriesView(name=f"|error| over the movement: {p} (m)", origin=f"movement/error/{p}")
                   for p in parts]
     return rrb.Blueprint(
@@ -167,6 +182,7 @@ def dashboard_blueprint(parts: list[str], tracking: bool = False) -> rrb.Bluepri
                     rrb.Spatial3DView(name="the motion (step the motion timeline)", origin="motion"),
                     rrb.TextDocumentView(name="its figures", origin="motion/figures"),
                     *([rrb.TextDocumentView(name="tracking", origin="tracking")] if tracking else []),
+                    *([rrb.TextDocumentView(name="where the chain loses", origin="replays")] if replays else []),
                 ),
                 column_shares=[3, 2],
             ),
