@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 
+from otpviz.evaluation.metrics import summarize
 from otpviz.evaluation.runner import EvalResult
 
 
@@ -87,10 +88,13 @@ def truth_replay_rows(result: EvalResult) -> list[tuple[str, str, list[str]]]:
     then replayed with the recordings' ground truth (``result.truth_replays``); [] without."""
     if not result.truth_replays:
         return []
-    js = result.to_json()
-    runs = [("end to end", js["configs"])] + list(js["truth_replays"].items())
-    return [(config, name, [_pct(f(per[config])).strip() for _, f in REPLAY_COLUMNS])
-            for config in result.configs for name, per in runs]
+    runs = [("end to end", result.scores)] + list(result.truth_replays.items())
+    rows = []
+    for config in result.configs:
+        for name, per in runs:
+            summary = summarize(per[config])
+            rows.append((config, name, [_pct(f(summary)).strip() for _, f in REPLAY_COLUMNS]))
+    return rows
 
 
 def _truth_replay_lines(result: EvalResult) -> list[str]:

@@ -399,6 +399,7 @@ class ImageEncoder:
         if jpg is not None:
             self.rec.log("world/color_camera/color", rr.EncodedImage(contents=jpg, media_type="image/jpeg"))
 
+
 def frame_times(sf: SessionFrame) -> dict[str, tuple[str, float] | None]:
     """The frame's place on each timeline: name -> ("sequence" | "duration", value), or None
     where it has none (``reach`` outside a reach)."""
