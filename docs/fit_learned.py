@@ -3,13 +3,13 @@
     .venv/bin/python docs/fit_learned.py [DATASET] [--out F.npz]
 
 Targets: OTP - hand at every frame of the last TRAIN_WINDOW_S before the transfer of the valid dev
-motions 0-249 (250-299 stay held out), as recorded and in NOISY_COPIES copies with depth
-tracking's errors simulated; features computed as the predictor computes them
-(:class:`ReachFeatures`, frame by frame). Plain numpy: an ensemble of MEMBERS networks of two tanh
-layers of HIDDEN, Adam on the mean squared error with an L2 penalty, float64, fixed seeds, so the
-same data give the same weights. Prints and stores in the weights file (``provenance``) the
-5-fold cross-validated figures of ``learned`` on 0-249 (folds by motion; each fold's networks and
-linear prior fitted on the other folds) and its figures on 250-299.
+motions 0-249 (250-299 stay held out), as recorded and in NOISY_COPIES copies, each turned about the
+vertical through the robot by up to TURN_DEG and with depth tracking's errors simulated; features
+computed as the predictor computes them (:class:`ReachFeatures`, frame by frame). Plain numpy: an
+ensemble of MEMBERS networks of two tanh layers of HIDDEN, Adam on the mean squared error with an L2
+penalty, float64, fixed seeds, so the same data give the same weights. Prints and stores in the
+weights file (``provenance``) the 5-fold cross-validated figures of ``learned`` on 0-249 (folds by
+motion; each fold's networks and linear prior fitted on the other folds) and its figures on 250-299.
 
 A second ensemble, the same networks with one output trained for TTT_EPOCHS epochs, estimates the time to the
 transfer (s, clipped at TTT_CLIP_S) from the same features at every frame from TTT_BEFORE_S before
@@ -51,6 +51,7 @@ NOISY_COPIES = 4
 HAND_NOISE_M = 0.015
 CHEST_DRIFT_M, CHEST_DRIFT_S, CHEST_NOISE_M = 0.04, 0.5, 0.01
 LOST_SHARE = 0.07
+TURN_DEG = 15.0  # each copy is turned by up to this much: approaches differ in direction
 HELD_OUT_FROM = 250  # dev motions with this index or more are never trained on
 FOLDS = 5
 SPREAD_COVERAGE = 0.9
@@ -66,13 +67,18 @@ def motion_index(motion) -> int:
 
 def frames(motions, seed: int = SEED):
     """(motion index, copy, motion, t, features, hand) at every frame a predictor would see of
-    each motion and of its NOISY_COPIES copies with depth tracking's errors simulated
-    (:func:`tracking_noise`; copy 0 is the motion as recorded). ``features`` is the
+    each motion and of its NOISY_COPIES copies, each turned (:func:`turned`) and with depth
+    tracking's errors simulated (:func:`tracking_noise`; copy 0 is the motion as recorded).
+    ``motion`` is the copy's (its reference OTP turned with it); ``features`` is the
     :class:`ReachFeatures` fed up to that frame."""
     rng = np.random.default_rng(seed)
-    for j, m in enumerate(motions):
+    for j, recorded in enumerate(motions):
         for copy in range(1 + NOISY_COPIES):
-            hand, chest, keep = (m.hand, m.chest, np.ones(len(m.t), bool)) if copy == 0 else tracking_noise(m, rng)
+            if copy == 0:
+                m, (hand, chest, keep) = recorded, (recorded.hand, recorded.chest, np.ones(len(recorded.t), bool))
+            else:
+                m = turned(recorded, np.deg2rad(rng.uniform(-TURN_DEG, TURN_DEG)))
+                hand, chest, keep = tracking_noise(m, rng)
             feats = ReachFeatures()
             for k in np.flatnonzero(keep):
                 t = float(m.t[k])
@@ -100,6 +106,19 @@ def train_both(motions, seed: int) -> tuple[Mlp, Mlp]:
     """The OTP ensemble and the time-to-transfer ensemble, trained on ``motions``."""
     x, y, xt, ts = samples(motions)
     return train(x, y, seed=seed), train(xt, ts, seed=seed + TTT_SEED_OFFSET, epochs=TTT_EPOCHS)
+
+
+def turned(m, angle_rad: float):
+    """Motion ``m`` with everything the human does (hand, chest, start, reference OTP) turned by
+    ``angle_rad`` about the vertical through the robot: the same handover approached from
+    another direction. The features are robot-relative, so this is new data for them, while
+    the dataset's approaches all start along +y."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    robot = np.asarray(m.robot_position, float)
+    turn = lambda p: (np.asarray(p, float) - robot) @ rotation.T + robot  # noqa: E731
+    return replace(m, hand=turn(m.hand), chest=turn(m.chest), human_position=turn(m.human_position),
+                   reference_otp=turn(m.reference_otp))
 
 
 def tracking_noise(m, rng: np.random.Generator):
@@ -264,7 +283,8 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
                  f"{EPOCHS} epochs of batches of {BATCH}; targets OTP - hand over the last {TRAIN_WINDOW_S} s",
         "time_to_transfer_model": f"the same with 1 output, {TTT_EPOCHS} epochs, seeds + {TTT_SEED_OFFSET}; target the time to "
                                   f"the transfer clipped at {TTT_CLIP_S} s, from {TTT_BEFORE_S} s before it to {TTT_AFTER_S} s after",
-        "augmentation": f"{NOISY_COPIES} copies of each motion: hand noise {HAND_NOISE_M} m, chest drift {CHEST_DRIFT_M} m "
+        "augmentation": f"{NOISY_COPIES} copies of each motion, each turned about the vertical through the robot by "
+                        f"U(-{TURN_DEG:g}, {TURN_DEG:g}) deg: hand noise {HAND_NOISE_M} m, chest drift {CHEST_DRIFT_M} m "
                         f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped",
         "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share}, end_ttt_s {LearnedConfig().end_ttt_s}, "
                         f"max_prior_speed_mps {LearnedConfig().max_prior_speed_mps})",

@@ -203,6 +203,30 @@ def _fit_learned():
     return fit_learned
 
 
+def test_a_turned_training_copy_is_the_same_handover_from_another_direction():
+    """Closed form: a quarter turn about the vertical through the robot takes robot + (0, d, z)
+    to robot + (-d, 0, z); every point keeps its height and its distance to the robot, and the
+    reference OTP turns with the hand, so OTP - hand keeps its length."""
+    from otpviz.evaluation.datasets import Motion
+
+    fl = _fit_learned()
+    robot = np.array([0.2, -0.1, 1.1])
+    rng = np.random.default_rng(3)
+    hand, chest = rng.uniform(-2, 2, (10, 3)), rng.uniform(-2, 2, (10, 3))
+    m = Motion(name="m_0", t=np.arange(10) / 30, hand=hand, robot_position=robot, human_position=robot + [0.0, 2.0, 0.2],
+               reference_otp=robot + [0.0, 0.6, -0.1], transfer_time=0.3, chest=chest)
+    q = fl.turned(m, np.pi / 2)
+    np.testing.assert_allclose(q.reference_otp, robot + [-0.6, 0.0, -0.1], atol=1e-12)
+    np.testing.assert_allclose(q.human_position, robot + [-2.0, 0.0, 0.2], atol=1e-12)
+    for a, b in ((q.hand, hand), (q.chest, chest)):
+        np.testing.assert_allclose(a[:, 2], b[:, 2], atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(a - robot, axis=1), np.linalg.norm(b - robot, axis=1), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(q.reference_otp - q.hand, axis=1),
+                               np.linalg.norm(m.reference_otp - hand, axis=1), atol=1e-12)
+    np.testing.assert_array_equal(q.t, m.t)
+    assert q.transfer_time == m.transfer_time and q.robot_position is m.robot_position
+
+
 def test_the_spread_fit_recovers_gaussian_errors_in_closed_form():
     """Errors N(0, s) per axis, s = base[mode] + gain * ensemble std: the fit's sigma is the
     median of |N(0, s)|, 0.6745 s, and the 90 % factor chi_3's 90 % point over it,
