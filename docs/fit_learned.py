@@ -248,28 +248,37 @@ def headline(motion_scores: list) -> dict:
     }
 
 
+def dev_split(folder: Path) -> tuple[list, list]:
+    """(trained-on motions 0-249, held-out motions 250-299): the valid ones with a chest track."""
+    motions = [load_motion(p) for p in find_motion_files([folder])]
+    motions = [m for m in motions if m.valid and m.chest is not None]
+    return [m for m in motions if motion_index(m) < HELD_OUT_FROM], [m for m in motions if motion_index(m) >= HELD_OUT_FROM]
+
+
+def cross_validation(dev: list, work: Path) -> tuple[list[tuple[LearnedConfig, list]], SpreadModel]:
+    """([(fold k's ``learned``, the motions of ``dev`` it did not see)], the spread model fitted on
+    their predictions). Fold k's networks and linear prior (``extended``'s, refitted: the
+    shipped one saw every fold) were trained on the other folds; weights files go to ``work``."""
+    folds = np.array_split(np.random.default_rng(SEED).permutation(len(dev)), FOLDS)
+    folded = []
+    for k, fold in enumerate(folds):
+        test = set(fold.tolist())
+        train_on = [m for i, m in enumerate(dev) if i not in test]
+        nets = train_both(train_on, seed=SEED + 100 * (k + 1))
+        prior = tuple(map(tuple, fit_linear_prior(train_on, ExtendedConfig())))
+        folded.append((nets, prior, config(save_weights(nets, work), prior), [dev[i] for i in sorted(test)]))
+    spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(c, ms) for _, _, c, ms in folded))))
+    return [(config(save_weights(nets, work, spread), prior), ms) for nets, prior, _, ms in folded], spread
+
+
 def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
     """The shipped networks (OTP, time to transfer; trained on all of 0-249), the spread model
     and their provenance."""
-    motions = [load_motion(p) for p in find_motion_files([folder])]
-    motions = [m for m in motions if m.valid and m.chest is not None]
-    dev = [m for m in motions if motion_index(m) < HELD_OUT_FROM]
-    held_out = [m for m in motions if motion_index(m) >= HELD_OUT_FROM]
-    order = np.random.default_rng(SEED).permutation(len(dev))
-    folds = np.array_split(order, FOLDS)
+    dev, held_out = dev_split(folder)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        # each fold's networks, its linear prior (extended's, refitted: the shipped one saw every
-        # fold) and the motions of 0-249 they did not see
-        folded = []
-        for k, fold in enumerate(folds):
-            test = set(fold.tolist())
-            train_on = [m for i, m in enumerate(dev) if i not in test]
-            nets = train_both(train_on, seed=SEED + 100 * (k + 1))
-            prior = tuple(map(tuple, fit_linear_prior(train_on, ExtendedConfig())))
-            folded.append((nets, prior, config(save_weights(nets, work), prior), [dev[i] for i in sorted(test)]))
-        spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(c, ms) for _, _, c, ms in folded))))
-        cv_scores = [s for nets, prior, _, ms in folded for s in scores(config(save_weights(nets, work, spread), prior), ms)]
+        folds, spread = cross_validation(dev, work)
+        cv_scores = [s for cfg, ms in folds for s in scores(cfg, ms)]
         nets = train_both(dev, seed=SEED)
         held = headline(scores(config(save_weights(nets, work, spread)), held_out))
     cv = headline(cv_scores)
