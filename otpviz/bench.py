@@ -223,7 +223,10 @@ def long_export_figures(workdir: Path) -> dict[str, float]:
         if proc.returncode != 0:
             raise RuntimeError(f"otpviz export failed: {proc.stderr.strip().splitlines()[-1:]}")
         # "wrote F: N frames in S s, ..." (the export itself, without the process's start-up)
-        frames, inner = re.search(r"(\d+) frames in ([\d.]+) s", proc.stdout).groups()
+        found = re.search(r"(\d+) frames in ([\d.]+) s", proc.stdout)
+        if found is None:
+            raise RuntimeError(f"otpviz export printed no 'N frames in S s' line: {proc.stdout.strip().splitlines()[-1:]}")
+        frames, inner = found.groups()
         seconds = int(frames) / 30.0
         key = f"{w}x{h}_{names[0]}"
         out[f"export_x_realtime_{key}"] = seconds / elapsed

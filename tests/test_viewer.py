@@ -3,6 +3,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -33,7 +34,8 @@ def export_rrd(tmp_path_factory):
     out = tmp_path_factory.mktemp("export") / "bundled.rrd"
     proc = otpviz("export", BUNDLED, "-o", out, "-c", "fix+lin+tf", "-c", "fix")
     assert proc.returncode == 0, proc.stderr
-    assert "wrote" in proc.stdout
+    # otpviz bench reads its speed from this line
+    assert re.search(rf"wrote .*: {n_frames()} frames in [\d.]+ s", proc.stdout), proc.stdout
     return out
 
 
