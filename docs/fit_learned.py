@@ -298,6 +298,7 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
         "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share}, end_ttt_s {LearnedConfig().end_ttt_s}, "
                         f"max_prior_speed_mps {LearnedConfig().max_prior_speed_mps})",
         "features": list(FEATURE_NAMES),
+        "trained_motions": sorted(m.name for m in dev),  # otpviz eval says when it scores one of these
         "spread": f"sigma per axis (rows walking, standing, ended, ensemble gain) = {np.round(spread.sigma_m, 4).tolist()} m, "
                   f"90 % region = {spread.scale_90:.3f} sigma; fitted on the cross-validated predictions of 0-249",
         "cv_0-249": cv,

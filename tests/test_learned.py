@@ -94,12 +94,35 @@ def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
 
     motions = [load_motion(f) for f in find_motion_files([dev_set])]
     dev = [m for m in motions if m.valid and m.chest is not None and fl.motion_index(m) < fl.HELD_OUT_FROM]
+    assert provenance()["trained_motions"] == sorted(m.name for m in dev)
     for trained, shipped in zip(fl.train_both(dev, seed=fl.SEED), (load_mlp(LEARNED_WEIGHTS), load_time_to_transfer(LEARNED_WEIGHTS)), strict=True):
         np.testing.assert_allclose(trained.mean, shipped.mean, rtol=1e-9)
         for (w, b), (w0, b0) in zip(trained.layers, shipped.layers, strict=True):
             np.testing.assert_allclose(w, w0, rtol=1e-6, atol=1e-9)
             np.testing.assert_allclose(b, b0, rtol=1e-6, atol=1e-9)
     assert CONFIGS["learned"].weights_file == ""  # the config uses the shipped file
+
+
+def test_eval_says_how_many_scores_are_on_motions_the_model_was_fitted_on(dev_set, tmp_path):
+    """learned's networks and extended's linear prior were fitted on dev 0-249: scored on two of
+    those and one held-out motion, eval counts 2 for both, in its table and its JSON; the
+    paper's configurations fit nothing. Other weights list only what their provenance lists."""
+    from otpviz.evaluation.datasets import find_motion_files, load_motion
+    from otpviz.evaluation.report import format_table
+    from otpviz.evaluation.runner import evaluate
+    from otpviz.prediction.configs import trained_motions
+
+    wanted = {"motion_normal_0", "motion_normal_1", "motion_normal_260"}
+    motions = [load_motion(f) for f in find_motion_files([dev_set]) if f.stem in wanted]
+    result = evaluate(motions, [CONFIGS["learned"], CONFIGS["extended"], CONFIGS["fix+lin+tf"]])
+    assert result.n_motions == 3 and result.trained_on == {"learned": 2, "extended": 2}
+    assert result.to_json()["trained_on"] == {"learned": 2, "extended": 2}
+    assert "learned: fitted on 2 of these 3" in format_table(result)
+    other = tmp_path / "w.npz"
+    load_mlp(LEARNED_WEIGHTS).save(other, {"trained_motions": ["motion_normal_260"]}, None, None)
+    cfg = resolve_configs([f"learned:weights_file={other}"])[0]
+    assert trained_motions(cfg) == trained_motions(CONFIGS["extended"]) | {"motion_normal_260"}
+    assert evaluate(motions, [cfg]).trained_on == {cfg.name: 3}
 
 
 def test_a_snap_and_a_dropped_frame_do_not_throw_the_walking_prior_off():

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 from otpviz.evaluation.datasets import Motion
 from otpviz.evaluation.metrics import MotionScore, Trace, motion_record, score_motion, summarize
-from otpviz.prediction.configs import make_predictor
+from otpviz.prediction.configs import make_predictor, trained_motions
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.types import PredictionStep
 
@@ -35,6 +35,9 @@ class EvalResult:
     #: -> the scores with the truth in place of a tracker's output (in the order of ``scores``)
     truth_replays: dict[str, dict[str, list[MotionScore]]] = field(default_factory=dict)
     failures: list = field(default_factory=list)  # items that could not be scored: parallel.Failure
+    #: config -> how many of the scored motions (by name) it was fitted on, where any: on those
+    #: its figures are optimistic
+    trained_on: dict[str, int] = field(default_factory=dict)
 
     @property
     def n_skipped(self) -> int:
@@ -53,6 +56,8 @@ class EvalResult:
         }
         if self.tracking is not None:
             out["tracking"] = self.tracking
+        if self.trained_on:
+            out["trained_on"] = self.trained_on
         if self.truth_replays:
             out["truth_replays"] = {name: {c: summarize(s) for c, s in per.items()} for name, per in self.truth_replays.items()}
         return out
@@ -83,7 +88,10 @@ def collect(names: list[str], configs: list, per_item: list, failures=()) -> Eva
             continue
         for c in configs:
             scores[c.name].append(result[c.name])
-    return EvalResult(configs=[c.name for c in configs], scores=scores, skipped=skipped, failures=list(failures))
+    fitted = {c.name: trained_motions(c) for c in configs}
+    trained_on = {c: n for c, seen in fitted.items() if (n := sum(s.name in seen for s in scores[c]))}
+    return EvalResult(configs=[c.name for c in configs], scores=scores, skipped=skipped, failures=list(failures),
+                      trained_on=trained_on)
 
 
 #: motion files go to workers in chunks of this many: one takes some 15 ms with every

@@ -5,9 +5,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import replace
+from pathlib import Path
 
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor
-from otpviz.prediction.learned import LearnedConfig, LearnedPredictor
+from otpviz.prediction.learned import LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, provenance
 from otpviz.prediction.otp import OTPPredictor, PredictorConfig
 
 
@@ -135,3 +136,26 @@ def make_predictor(config, robot_position, human_position):
     if isinstance(config, ExtendedConfig):
         return ExtendedPredictor(config, robot_position, human_position)
     return OTPPredictor(config, robot_position, human_position)
+
+
+def trained_motions(config) -> frozenset[str]:
+    """The motions, by name, whose files fitted this configuration: scores on them are optimistic.
+    ``learned``'s weights list theirs in their provenance; ``extended``'s linear prior (half of
+    ``learned``'s) was fitted on the same dev motions 0-249 (docs/fit_extended.py); the paper's
+    configurations fit nothing."""
+    if isinstance(config, LearnedConfig):
+        path = Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS
+        names = set(_listed_motions(path))
+        if config.walking_weights == ExtendedConfig().walking_weights:
+            names |= trained_motions(ExtendedConfig())
+        return frozenset(names)
+    if isinstance(config, ExtendedConfig) and config.walking_weights == ExtendedConfig().walking_weights:
+        return frozenset(_listed_motions(LEARNED_WEIGHTS))
+    return frozenset()
+
+
+def _listed_motions(weights: Path) -> list[str]:
+    try:
+        return list(provenance(weights).get("trained_motions", ()))
+    except (KeyError, ValueError, OSError):  # weights without a provenance list nothing
+        return []
