@@ -74,11 +74,8 @@ def frames(motions, seed: int = SEED):
     rng = np.random.default_rng(seed)
     for j, recorded in enumerate(motions):
         for copy in range(1 + NOISY_COPIES):
-            if copy == 0:
-                m, (hand, chest, keep) = recorded, (recorded.hand, recorded.chest, np.ones(len(recorded.t), bool))
-            else:
-                m = turned(recorded, np.deg2rad(rng.uniform(-TURN_DEG, TURN_DEG)))
-                hand, chest, keep = tracking_noise(m, rng)
+            m = recorded if copy == 0 else turned(recorded, np.deg2rad(rng.uniform(-TURN_DEG, TURN_DEG)))
+            hand, chest, keep = (m.hand, m.chest, np.ones(len(m.t), bool)) if copy == 0 else tracking_noise(m, rng)
             feats = ReachFeatures()
             for k in np.flatnonzero(keep):
                 t = float(m.t[k])

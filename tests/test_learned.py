@@ -90,10 +90,7 @@ def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
     the spread model fitted on it)."""
     fl = _fit_learned()
 
-    from otpviz.evaluation.datasets import find_motion_files, load_motion
-
-    motions = [load_motion(f) for f in find_motion_files([dev_set])]
-    dev = [m for m in motions if m.valid and m.chest is not None and fl.motion_index(m) < fl.HELD_OUT_FROM]
+    dev, _ = fl.dev_split(dev_set)
     assert provenance()["trained_motions"] == sorted(m.name for m in dev)
     for trained, shipped in zip(fl.train_both(dev, seed=fl.SEED), (load_mlp(LEARNED_WEIGHTS), load_time_to_transfer(LEARNED_WEIGHTS)), strict=True):
         np.testing.assert_allclose(trained.mean, shipped.mean, rtol=1e-9)

@@ -143,15 +143,12 @@ def trained_motions(config) -> frozenset[str]:
     ``learned``'s weights list theirs in their provenance; ``extended``'s linear prior (half of
     ``learned``'s) was fitted on the same dev motions 0-249 (docs/fit_extended.py); the paper's
     configurations fit nothing."""
+    names: set[str] = set()
     if isinstance(config, LearnedConfig):
-        path = Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS
-        names = set(_listed_motions(path))
-        if config.walking_weights == ExtendedConfig().walking_weights:
-            names |= trained_motions(ExtendedConfig())
-        return frozenset(names)
-    if isinstance(config, ExtendedConfig) and config.walking_weights == ExtendedConfig().walking_weights:
-        return frozenset(_listed_motions(LEARNED_WEIGHTS))
-    return frozenset()
+        names |= set(_listed_motions(Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS))
+    if isinstance(config, ExtendedConfig) and config.walking_weights == ExtendedConfig().walking_weights:  # learned too
+        names |= set(_listed_motions(LEARNED_WEIGHTS))
+    return frozenset(names)
 
 
 def _listed_motions(weights: Path) -> list[str]:
