@@ -1,15 +1,15 @@
-"""``learned`` end to end on renders of dev motions, each scored by networks that never saw it.
+"""``learned`` end to end on renders of dev motions, each scored by models that never saw it.
 
     .venv/bin/python docs/eval_renders_cv.py RENDERS_DIR [RENDERS_DIR ...] [--dataset DIR]
 
-The shipped networks trained on the files of dev 0-249, so ``otpviz eval`` on renders of those
-motions (``otpviz synth --motion ..._skeleton.npz``) scores them on motions whose clean version
-they fitted. Here each render of 0-249 goes through the cross-validation fold of
-docs/fit_learned.py that left its motion out (that fold's networks, linear prior and the spread
-fitted across the folds), and each render of 250-299 through the shipped weights. Prints the
-issue's lines (fit_learned.headline, in %) for 0-249, 250-299 and all, per directory.
+The shipped models (networks and trees) trained on the files of dev 0-249, so ``otpviz eval`` on
+renders of those motions (``otpviz synth --motion ..._skeleton.npz``) scores them on motions whose
+clean version they fitted. Here each render of 0-249 goes through the cross-validation fold of
+docs/fit_learned.py that left its motion out (that fold's networks, trees, linear prior and the
+spread fitted across the folds), and each render of 250-299 through the shipped weights. Prints
+the issue's lines (fit_learned.headline, in %) for 0-249, 250-299 and all, per directory.
 
-Trains the folds first, as fit_learned does (about 3 minutes), then tracks every recording
+Trains the folds first, as fit_learned does (about 4 minutes), then tracks every recording
 (about 90 s for 291 renders at 424x240). docs/learned.md ("End to end") has the figures.
 """
 
@@ -45,7 +45,7 @@ def scores_by_fold(recordings: list[Path], folds: list[tuple[LearnedConfig, list
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("renders", nargs="+", type=Path, help="directories of otpviz synth renders of dev motions")
-    ap.add_argument("--dataset", type=Path, default=DEV, help="the dev folder the networks train on")
+    ap.add_argument("--dataset", type=Path, default=DEV, help="the dev folder the models train on")
     args = ap.parse_args()
     render_sets = [(d, find_recordings([d])) for d in args.renders]  # a bad directory fails before the training
     dev, _ = fl.dev_split(args.dataset)

@@ -11,6 +11,9 @@ penalty, float64, fixed seeds, so the same data give the same weights. Prints an
 weights file (``provenance``) the 5-fold cross-validated figures of ``learned`` on 0-249 (folds by
 motion; each fold's networks and linear prior fitted on the other folds) and its figures on 250-299.
 
+Beside the networks, gradient-boosted trees (TREES trees of depth TREE_DEPTH with vector leaves,
+plain numpy: :func:`fit_trees`) are fitted to the same targets; the predictor averages the two.
+
 A second ensemble, the same networks with one output trained for TTT_EPOCHS epochs, estimates the time to the
 transfer (s, clipped at TTT_CLIP_S) from the same features at every frame from TTT_BEFORE_S before
 the transfer to TTT_AFTER_S after it: ``learned`` ends a walking person's reach when it runs out.
@@ -35,7 +38,7 @@ from otpviz.evaluation.metrics import summarize
 from otpviz.evaluation.runner import evaluate
 from otpviz.prediction.extended import ExtendedConfig
 from otpviz.prediction.learned import (
-    FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, Mlp, ReachFeatures, SpreadModel,
+    FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, Mlp, ReachFeatures, SpreadModel, Trees,
 )
 from otpviz.types import Phase
 
@@ -59,6 +62,10 @@ TTT_BEFORE_S, TTT_AFTER_S, TTT_CLIP_S = 2.5, 0.5, 1.5  # the time-to-transfer ne
 TTT_EPOCHS = 60
 TTT_SEED_OFFSET = 50  # its seeds: the OTP network's plus this
 SPREAD_MIN_SIGMA_M = 0.005  # a mode no frame of dev reached still gets a region
+TREES, TREE_DEPTH, TREE_LEARNING_RATE = 200, 6, 0.1
+TREE_MIN_LEAF = 40  # frames: a leaf holds a few motions' worth (a motion gives about 45 frames per copy)
+TREE_L2 = 1.0  # a leaf's value: TREE_LEARNING_RATE * (its residuals' sum) / (its frames + TREE_L2)
+TREE_BINS = 64  # split candidates per feature: quantiles of the training frames
 
 
 def motion_index(motion) -> int:
@@ -99,10 +106,54 @@ def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return np.array(xs), np.array(ys), np.array(xt), np.array(ts)
 
 
-def train_both(motions, seed: int) -> tuple[Mlp, Mlp]:
-    """The OTP ensemble and the time-to-transfer ensemble, trained on ``motions``."""
+def train_all(motions, seed: int) -> tuple[Mlp, Mlp, Trees]:
+    """The OTP ensemble, the time-to-transfer ensemble and the OTP trees, trained on ``motions``."""
     x, y, xt, ts = samples(motions)
-    return train(x, y, seed=seed), train(xt, ts, seed=seed + TTT_SEED_OFFSET, epochs=TTT_EPOCHS)
+    return train(x, y, seed=seed), train(xt, ts, seed=seed + TTT_SEED_OFFSET, epochs=TTT_EPOCHS), fit_trees(x, y)
+
+
+def fit_trees(x: np.ndarray, y: np.ndarray, n_trees: int = TREES, depth: int = TREE_DEPTH) -> Trees:
+    """Gradient boosting of ``y = trees(x)`` on the squared error: each tree is grown level by
+    level, every node split where the children's summed squared residuals (over all outputs)
+    fall most, on one of TREE_BINS quantile thresholds per feature, with at least TREE_MIN_LEAF
+    frames on each side (else the node passes everything left). Deterministic."""
+    n, n_features = x.shape
+    quantiles = np.linspace(0.0, 1.0, TREE_BINS + 1)[1:-1]
+    edges = [np.unique(np.quantile(x[:, f], quantiles)) for f in range(n_features)]
+    # bin b of feature f: edges[f][b - 1] < x <= edges[f][b]; a split after bin b is x <= edges[f][b]
+    bins = np.column_stack([np.searchsorted(edges[f], x[:, f]) for f in range(n_features)])
+    flat = bins + TREE_BINS * np.arange(n_features)
+    baseline = y.mean(axis=0)
+    residual = y - baseline
+    feature = np.zeros((n_trees, 2**depth - 1), np.intp)
+    threshold = np.full((n_trees, 2**depth - 1), np.inf)
+    leaf = np.zeros((n_trees, 2**depth, y.shape[1]))
+    for t in range(n_trees):
+        node = np.zeros(n, np.intp)
+        for d in range(depth):
+            size = 2**d * n_features * TREE_BINS
+            cells = (node[:, None] * (n_features * TREE_BINS) + flat).ravel()
+            shape = (2**d, n_features, TREE_BINS)
+            count = np.bincount(cells, minlength=size).reshape(shape).cumsum(axis=2)
+            total = np.stack([np.bincount(cells, np.repeat(residual[:, a], n_features), size) for a in range(y.shape[1])],
+                             axis=-1).reshape(*shape, -1).cumsum(axis=2)
+            n_all, r_all = count[:, :, -1:], total[:, :, -1:]
+            score = lambda r, c: (r**2).sum(axis=-1) / (c + TREE_L2)  # noqa: E731  (the squared error's fall)
+            gain = score(total, count) + score(r_all - total, n_all - count) - score(r_all, n_all)
+            gain[(count < TREE_MIN_LEAF) | (n_all - count < TREE_MIN_LEAF)] = -np.inf
+            gain = gain.reshape(2**d, -1)
+            best = gain.argmax(axis=1)
+            splits = gain[np.arange(2**d), best] > 1e-12
+            f_best, b_best = best // TREE_BINS, best % TREE_BINS
+            for p in np.flatnonzero(splits):
+                feature[t, 2**d - 1 + p] = f_best[p]
+                threshold[t, 2**d - 1 + p] = edges[f_best[p]][b_best[p]]
+            node = 2 * node + (splits[node] & (bins[np.arange(n), f_best[node]] > b_best[node]))
+        frames = np.bincount(node, minlength=2**depth)
+        for a in range(y.shape[1]):
+            leaf[t, :, a] = TREE_LEARNING_RATE * np.bincount(node, residual[:, a], 2**depth) / (frames + TREE_L2)
+        residual -= leaf[t][node]
+    return Trees(baseline, feature, threshold, leaf)
 
 
 def turned(m, angle_rad: float):
@@ -220,9 +271,9 @@ def spread_samples(cfg: LearnedConfig, motions) -> tuple[np.ndarray, np.ndarray,
     return np.array(err), np.array(mode), np.array(std)
 
 
-def save_weights(nets: tuple[Mlp, Mlp], workdir: Path, spread: SpreadModel | None = None) -> Path:
+def save_weights(nets: tuple[Mlp, Mlp, Trees], workdir: Path, spread: SpreadModel | None = None) -> Path:
     path = workdir / f"weights_{len(list(workdir.iterdir()))}.npz"  # a new file each time: weights are cached by file
-    nets[0].save(path, {}, spread, nets[1])
+    nets[0].save(path, {}, spread, nets[1], nets[2])
     return path
 
 
@@ -261,22 +312,22 @@ def cross_validation(dev: list, work: Path) -> tuple[list[tuple[LearnedConfig, l
     for k, fold in enumerate(folds):
         test = set(fold.tolist())
         train_on = [m for i, m in enumerate(dev) if i not in test]
-        nets = train_both(train_on, seed=SEED + 100 * (k + 1))
+        nets = train_all(train_on, seed=SEED + 100 * (k + 1))
         prior = tuple(map(tuple, fit_linear_prior(train_on, ExtendedConfig())))
         folded.append((nets, prior, config(save_weights(nets, work), prior), [dev[i] for i in sorted(test)]))
     spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(c, ms) for _, _, c, ms in folded))))
     return [(config(save_weights(nets, work, spread), prior), ms) for nets, prior, _, ms in folded], spread
 
 
-def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
-    """The shipped networks (OTP, time to transfer; trained on all of 0-249), the spread model
-    and their provenance."""
+def fit(folder: Path) -> tuple[tuple[Mlp, Mlp, Trees], SpreadModel, dict]:
+    """The shipped models (OTP networks, time-to-transfer networks, OTP trees; trained on all of
+    0-249), the spread model and their provenance."""
     dev, held_out = dev_split(folder)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         folds, spread = cross_validation(dev, work)
         cv_scores = [s for cfg, ms in folds for s in scores(cfg, ms)]
-        nets = train_both(dev, seed=SEED)
+        nets = train_all(dev, seed=SEED)
         held = headline(scores(config(save_weights(nets, work, spread)), held_out))
     cv = headline(cv_scores)
     prov = {
@@ -286,7 +337,9 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp], SpreadModel, dict]:
                  "prior refitted on its training motions)",
         "seed": SEED,
         "model": f"{MEMBERS} MLPs {len(FEATURE_NAMES)}-{HIDDEN}-{HIDDEN}-3 averaged, tanh; Adam lr {LEARNING_RATE}, L2 {L2}, "
-                 f"{EPOCHS} epochs of batches of {BATCH}; targets OTP - hand over the last {TRAIN_WINDOW_S} s",
+                 f"{EPOCHS} epochs of batches of {BATCH}; targets OTP - hand over the last {TRAIN_WINDOW_S} s; averaged with "
+                 f"{TREES} gradient-boosted trees of depth {TREE_DEPTH} on the same (learning rate {TREE_LEARNING_RATE}, "
+                 f"at least {TREE_MIN_LEAF} frames a leaf, L2 {TREE_L2}, {TREE_BINS} quantile bins)",
         "time_to_transfer_model": f"the same with 1 output, {TTT_EPOCHS} epochs, seeds + {TTT_SEED_OFFSET}; target the time to "
                                   f"the transfer clipped at {TTT_CLIP_S} s, from {TTT_BEFORE_S} s before it to {TTT_AFTER_S} s after",
         "augmentation": f"{NOISY_COPIES} copies of each motion, each turned about the vertical through the robot by "
@@ -313,8 +366,8 @@ def main(argv: list[str]) -> None:
         out = Path(args[i + 1])
         del args[i : i + 2]
     folder = Path(args[0]) if args else Path(__file__).resolve().parents[2] / "shared/datasets/dynamic-handover/dev"
-    (mlp, ttt), spread, prov = fit(folder)
-    mlp.save(out, prov, spread, ttt)
+    (mlp, ttt, trees), spread, prov = fit(folder)
+    mlp.save(out, prov, spread, ttt, trees)
     print(f"wrote {out}")
     print(f"5-fold CV on 0-{HELD_OUT_FROM - 1}: {prov['cv_0-249']}")
     print(f"held out {HELD_OUT_FROM}-299: {prov['held_out_250-299']}")

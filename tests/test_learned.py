@@ -11,7 +11,10 @@ import pytest
 
 from otpviz.types import Phase
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
-from otpviz.prediction.learned import WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, load_mlp, load_spread, load_time_to_transfer, provenance
+from otpviz.prediction.learned import (
+    WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, Trees, load_mlp, load_spread, load_time_to_transfer,
+    load_trees, provenance,
+)
 
 
 def test_features_of_a_hand_moving_at_constant_velocity_before_a_still_chest():
@@ -92,11 +95,17 @@ def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
 
     dev, _ = fl.dev_split(dev_set)
     assert provenance()["trained_motions"] == sorted(m.name for m in dev)
-    for trained, shipped in zip(fl.train_both(dev, seed=fl.SEED), (load_mlp(LEARNED_WEIGHTS), load_time_to_transfer(LEARNED_WEIGHTS)), strict=True):
+    mlp, ttt, trees = fl.train_all(dev, seed=fl.SEED)
+    for trained, shipped in zip((mlp, ttt), (load_mlp(LEARNED_WEIGHTS), load_time_to_transfer(LEARNED_WEIGHTS)), strict=True):
         np.testing.assert_allclose(trained.mean, shipped.mean, rtol=1e-9)
         for (w, b), (w0, b0) in zip(trained.layers, shipped.layers, strict=True):
             np.testing.assert_allclose(w, w0, rtol=1e-6, atol=1e-9)
             np.testing.assert_allclose(b, b0, rtol=1e-6, atol=1e-9)
+    shipped = load_trees(LEARNED_WEIGHTS)
+    np.testing.assert_array_equal(trees.feature, shipped.feature)
+    np.testing.assert_array_equal(trees.threshold, shipped.threshold)
+    np.testing.assert_allclose(trees.leaf, shipped.leaf, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(trees.baseline, shipped.baseline, rtol=1e-12)
     assert CONFIGS["learned"].weights_file == ""  # the config uses the shipped file
 
 
@@ -145,7 +154,7 @@ def test_a_snap_and_a_dropped_frame_do_not_throw_the_walking_prior_off():
 
 
 def test_the_walking_prior_moves_no_faster_than_its_limit():
-    """limit_speed in closed form, and in learned: a chest that jumps 0.5 m sideways (a body
+    """limit_speed in closed form, and in learned: a chest that jumps 0.8 m sideways (a body
     track re-anchoring on the arm) moves the walking prior by max_prior_speed_mps * dt a frame."""
     from otpviz.kinematics import limit_speed
     from test_extended import walking_take
@@ -156,7 +165,7 @@ def test_the_walking_prior_moves_no_faster_than_its_limit():
     m = walking_take()
     chest = m.chest.copy()
     k = int(np.searchsorted(m.t, 1.2))
-    chest[k:] += [0.5, 0.0, 0.0]
+    chest[k:] += [0.8, 0.0, 0.0]  # (0.5 m moves the trees' half of the prior too little to tell)
     top = {}
     for limit in (1.0, 100.0):
         pred = make_predictor(resolve_configs([f"learned:max_prior_speed_mps={limit}"])[0], m.robot_position, m.human_position)
@@ -214,6 +223,74 @@ def test_a_walking_reach_ends_when_the_time_to_transfer_runs_out(tmp_path):
         if e.integrated is not None:
             np.testing.assert_allclose(s.integrated, e.integrated, atol=1e-12)
     assert fallback[-1].phase is Phase.ENDED
+
+
+def _two_trees() -> Trees:
+    """Two trees of depth 2 on features 0 and 1, with 1-D leaves written out: tree 0 splits
+    x0 > 0 then x1 > 1 (left) or never (right: infinite threshold); tree 1 splits x1 > -1 only."""
+    inf = np.inf
+    feature = np.array([[0, 1, 0], [1, 0, 0]])
+    threshold = np.array([[0.0, 1.0, inf], [-1.0, inf, inf]])
+    leaf = np.array([[[1.0, 0, 0], [2.0, 0, 0], [3.0, 0, 0], [99.0, 0, 0]], [[10.0, 0, 0], [99.0, 0, 0], [20.0, 0, 0], [99.0, 0, 0]]])
+    return Trees(np.array([0.5, 0.0, -1.0]), feature, threshold, leaf)
+
+
+def test_trees_walk_to_the_leaf_their_thresholds_say():
+    """Closed form on two hand-written trees: x = (x0, x1) reaches, in tree 0, leaf 0 (x0 <= 0,
+    x1 <= 1), 1 (x0 <= 0, x1 > 1) or 2 (x0 > 0: the right node does not split), in tree 1 leaf 0
+    (x1 <= -1) or 2; out = baseline + the two leaves."""
+    trees = _two_trees()
+    x = np.zeros(len(FEATURE_NAMES))
+    for (x0, x1), expected in {(-1.0, 0.0): 1 + 20, (0.0, 1.5): 2 + 20, (0.5, 5.0): 3 + 20, (0.5, -1.0): 3 + 10, (-3.0, -2.0): 1 + 10}.items():
+        x[:2] = x0, x1
+        np.testing.assert_allclose(trees(x), [0.5 + expected, 0.0, -1.0], atol=1e-12)
+
+
+def test_boosting_recovers_a_step_and_a_sum_of_steps():
+    """Features on a grid of 0.1, y = a step in feature 3 on axis 0 and steps in features 1 and 5
+    summed on axis 2, each between two grid values: the first tree splits feature 3 between 0.4
+    and 0.5, and 200 trees fit y exactly (each takes 0.1 of what is left: 0.9^200 of it stays).
+    (Off a grid a bin straddles the step, and its points bias their leaves by a centimetre or two.)"""
+    fl = _fit_learned()
+    rng = np.random.default_rng(0)
+    x = rng.integers(0, 10, (4000, len(FEATURE_NAMES))) / 10.0
+    y = np.column_stack([0.3 * (x[:, 3] > 0.45), np.zeros(len(x)), 0.2 * (x[:, 1] > 0.25) - 0.1 * (x[:, 5] > 0.65)])
+    trees = fl.fit_trees(x, y)
+    assert trees.feature[0, 0] == 3 and 0.4 <= trees.threshold[0, 0] < 0.5
+    np.testing.assert_allclose([trees(xi) for xi in x[:500]], y[:500], atol=1e-6)
+
+
+def test_the_walking_prior_averages_the_networks_and_the_trees(tmp_path):
+    """Networks that predict the hand itself and trees that predict a constant c: with the MLP's
+    whole share, a walker's prior is hand + c / 2; without trees it is the hand."""
+    mlp = load_mlp(LEARNED_WEIGHTS)
+    zero = type(mlp)(mlp.mean, mlp.scale, tuple(mlp.layers[:-1]) + ((mlp.layers[-1][0] * 0.0, mlp.layers[-1][1] * 0.0),))
+    c = np.array([0.04, -0.1, 0.06])
+    const = _two_trees()
+    const = Trees(c, const.feature, const.threshold, const.leaf * 0.0)
+    prior = {}
+    for name, trees in (("trees", const), ("none", None)):
+        path = tmp_path / f"{name}.npz"
+        zero.save(path, {}, None, None, trees)
+        pred = make_predictor(resolve_configs([f"learned:weights_file={path},mlp_share=1"])[0], np.array([0.0, 0.0, 1.1]), np.array([0.3, 2.0, 1.3]))
+        for t in np.arange(0.0, 1.0, 1 / 30):
+            chest = np.array([0.3, 1.9 - 1.0 * t, 1.3])
+            step = pred.update(float(t), chest + [0.1, -0.2, -0.3], chest)
+        prior[name] = step.static - (chest + [0.1, -0.2, -0.3])
+    np.testing.assert_allclose(prior["trees"], c / 2, atol=1e-12)
+    np.testing.assert_allclose(prior["none"], 0.0, atol=1e-12)
+
+
+def test_bad_trees_are_a_one_line_error_naming_the_file(tmp_path):
+    mlp = load_mlp(LEARNED_WEIGHTS)
+    trees = _two_trees()
+    for name, bad in {"feature": Trees(trees.baseline, trees.feature + 100, trees.threshold, trees.leaf),
+                      "nan": Trees(trees.baseline, trees.feature, trees.threshold * np.nan, trees.leaf)}.items():
+        path = tmp_path / f"{name}.npz"
+        mlp.save(path, {}, None, None, bad)
+        with pytest.raises(UnknownConfigError, match="bad trees") as exc:
+            resolve_configs([f"learned:weights_file={path}"])
+        assert str(path) in str(exc.value) and "\n" not in str(exc.value)
 
 
 def _fit_learned():

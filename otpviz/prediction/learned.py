@@ -1,8 +1,9 @@
-"""``learned``: ``extended`` whose walking prior and walking end are small MLPs trained on dev motions.
+"""``learned``: ``extended`` whose walking prior and walking end are learnt on dev motions.
 
-What the MLP sees is only what the depth pipeline gives a predictor: the hand and the chest, with
-their recent history (:class:`ReachFeatures`). It predicts OTP - hand; the walking prior is the
-mean of that and ``extended``'s linear prior (``mlp_share``). A walking person's reach ends when
+What the models see is only what the depth pipeline gives a predictor: the hand and the chest,
+with their recent history (:class:`ReachFeatures`). A small MLP ensemble and gradient-boosted
+trees (:class:`Trees`) each predict OTP - hand; the walking prior is the mean of their mean and
+``extended``'s linear prior (``mlp_share``). A walking person's reach ends when
 a second MLP on the same features says the transfer is due (its time-to-transfer estimate reaches
 ``end_ttt_s``). Everything else (walking or standing, the standing person's minimum-jerk reach) is
 ``extended``'s. Each step also gives its 90 % region (:class:`SpreadModel`), calibrated on dev by
@@ -46,7 +47,7 @@ class LearnedConfig(ExtendedConfig):
     of the walking prior and where the time to transfer ends a walking reach."""
 
     name: str = "learned"
-    description: str = "extended, its walking prior half an MLP and its walking end a learnt time to transfer (on the hand and chest)"
+    description: str = "extended, its walking prior half an MLP and trees and its walking end a learnt time to transfer (on the hand and chest)"
     weights_file: str = ""
     #: the walking prior is this share of the MLP's and the rest extended's linear prior. On
     #: dev renders (seeds 0, 2) the MLP alone got 48-49 % in the coarse box end to end (the
@@ -100,17 +101,62 @@ class Mlp:
                 | {f"{prefix}w{k}": w for k, (w, _) in enumerate(self.layers)}
                 | {f"{prefix}b{k}": b for k, (_, b) in enumerate(self.layers)})
 
-    def save(self, path: Path, provenance: dict, spread: SpreadModel | None = None, time_to_transfer: Mlp | None = None) -> None:
-        """This MLP (OTP - hand), optionally with the spread model and the time-to-transfer MLP."""
+    def save(self, path: Path, provenance: dict, spread: SpreadModel | None = None, time_to_transfer: Mlp | None = None,
+             trees: Trees | None = None) -> None:
+        """This MLP (OTP - hand), optionally with the spread model, the time-to-transfer MLP and
+        the trees (OTP - hand)."""
         arrays = self.arrays()
         if spread is not None:
             arrays |= {"spread_sigma": spread.sigma_m, "spread_scale_90": np.float64(spread.scale_90)}
         if time_to_transfer is not None:
             arrays |= time_to_transfer.arrays(TTT_PREFIX)
-        np.savez(path, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
+        if trees is not None:
+            arrays |= trees.arrays()
+        np.savez_compressed(path, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
 
 
 TTT_PREFIX = "ttt_"  # the time-to-transfer MLP's arrays in a weights file
+TREES_PREFIX = "trees_"  # the trees'
+
+
+@dataclass(frozen=True)
+class Trees:
+    """Gradient-boosted regression trees, all of depth D with vector leaves: ``trees(x)`` is
+    ``baseline`` plus, for each tree, the leaf that ``x`` reaches. Tree t's node p of level d is
+    at column 2^d - 1 + p of ``feature`` and ``threshold`` (T, 2^D - 1): x goes right if
+    x[feature] > threshold (a node that does not split has an infinite threshold), and the child
+    of node p is node 2p or 2p + 1. ``leaf`` is (T, 2^D, n_out)."""
+
+    baseline: np.ndarray
+    feature: np.ndarray
+    threshold: np.ndarray
+    leaf: np.ndarray
+
+    def __post_init__(self) -> None:
+        # level by level, flat: tree t's node p of level d at t * 2^d + p, so that all trees
+        # step down a level in one gather (about 15 us for 200 trees of depth 6)
+        levels = [(np.ascontiguousarray(self.feature[:, 2**d - 1 : 2 ** (d + 1) - 1]).ravel(),
+                   np.ascontiguousarray(self.threshold[:, 2**d - 1 : 2 ** (d + 1) - 1]).ravel()) for d in range(self.depth)]
+        object.__setattr__(self, "_levels", levels)
+        object.__setattr__(self, "_leaf_flat", self.leaf.reshape(-1, self.leaf.shape[2]))
+        object.__setattr__(self, "_rows", np.arange(len(self.feature)))
+
+    @property
+    def depth(self) -> int:
+        return int(self.leaf.shape[1]).bit_length() - 1
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """(n_out,): the prediction for one input (n_in,)."""
+        node = self._rows  # at level d: t * 2^d + p
+        for feature, threshold in self._levels:
+            node = 2 * node + (x.take(feature.take(node)) > threshold.take(node))
+        return self.baseline + self._leaf_flat.take(node, axis=0).sum(axis=0)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {f"{TREES_PREFIX}{k}": getattr(self, k) for k in TREES_ARRAYS}
+
+
+TREES_ARRAYS = ("baseline", "feature", "threshold", "leaf")
 
 
 def _read_mlp(f, prefix: str = "") -> Mlp:
@@ -154,7 +200,12 @@ def load_time_to_transfer(path: Path) -> Mlp | None:
     return _load_file(path)[2]
 
 
-def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None, Mlp | None]:
+def load_trees(path: Path) -> Trees | None:
+    """The trees (features -> OTP - hand) in ``path``; None if it has none."""
+    return _load_file(path)[3]
+
+
+def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None, Mlp | None, Trees | None]:
     path = Path(path).resolve()
     try:
         stat = path.stat()
@@ -164,12 +215,13 @@ def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None, Mlp | None]:
 
 
 @lru_cache(maxsize=4)
-def _load(path: str, _mtime_ns: int, _size: int) -> tuple[Mlp, SpreadModel | None, Mlp | None]:
+def _load(path: str, _mtime_ns: int, _size: int) -> tuple[Mlp, SpreadModel | None, Mlp | None, Trees | None]:
     try:
         with np.load(path, allow_pickle=False) as f:
             mlp = _read_mlp(f)
             spread = SpreadModel(f["spread_sigma"], float(f["spread_scale_90"])) if "spread_sigma" in f.files else None
             ttt = _read_mlp(f, TTT_PREFIX) if f"{TTT_PREFIX}mean" in f.files else None
+            trees = tuple(f[f"{TREES_PREFIX}{k}"] for k in TREES_ARRAYS) if f"{TREES_PREFIX}leaf" in f.files else None
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{path}: not learned-predictor weights ({exc})") from None
     for net, n_out in ((mlp, 3), (ttt, 1)):
@@ -180,7 +232,18 @@ def _load(path: str, _mtime_ns: int, _size: int) -> tuple[Mlp, SpreadModel | Non
     if spread is not None and (spread.sigma_m.shape != (4, 3) or not np.isfinite(spread.sigma_m).all()
                                or (spread.sigma_m < 0).any() or not 0 < spread.scale_90 < 100):
         raise ValueError(f"{path}: bad spread model (sigma {spread.sigma_m.shape}, scale {spread.scale_90})")
-    return mlp, spread, ttt
+    return mlp, spread, ttt, None if trees is None else _checked_trees(path, *trees)
+
+
+def _checked_trees(path: str, baseline, feature, threshold, leaf) -> Trees:
+    n_trees, n_leaves = leaf.shape[:2] if leaf.ndim == 3 else (0, 0)
+    if (n_trees == 0 or n_leaves & (n_leaves - 1) or leaf.shape[2] != 3 or baseline.shape != (3,)
+            or feature.shape != (n_trees, n_leaves - 1) or threshold.shape != feature.shape or feature.dtype.kind not in "iu"
+            or not 0 <= feature.min() <= feature.max() < len(FEATURE_NAMES) or np.isnan(threshold).any()
+            or not (np.isfinite(leaf).all() and np.isfinite(baseline).all())):
+        raise ValueError(f"{path}: bad trees (leaves {leaf.shape}, nodes {feature.shape} {feature.dtype}, "
+                         f"threshold {threshold.shape}, baseline {baseline.shape})")
+    return Trees(baseline, feature.astype(np.intp), threshold, leaf)
 
 
 def provenance(path: Path = LEARNED_WEIGHTS) -> dict:
@@ -228,7 +291,7 @@ class LearnedPredictor(ExtendedPredictor):
     def __init__(self, config: LearnedConfig, robot_position, human_position) -> None:
         super().__init__(config, robot_position, human_position)
         weights = Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS
-        self.mlp, self.spread_model, self.time_to_transfer = _load_file(weights)
+        self.mlp, self.spread_model, self.time_to_transfer, self.trees = _load_file(weights)
         self.features = ReachFeatures(config.max_hand_speed_mps, config.max_rejected)
         #: what the latest step's spread was computed from: (mode, the walking prior's ensemble
         #: std in m); docs/fit_learned.py fits the spread model on these
@@ -247,7 +310,8 @@ class LearnedPredictor(ExtendedPredictor):
         self._x = self.features.vector(self.robot)
         members = self.mlp.members(self._x)
         self._ensemble_std = share * members.std(axis=0)
-        learnt = hand + members.mean(axis=0)
+        offset = members.mean(axis=0) if self.trees is None else 0.5 * (members.mean(axis=0) + self.trees(self._x))
+        learnt = hand + offset
         prior = share * learnt + (1.0 - share) * super()._walking_prior(hand, c, v_c)
         if self._prior is not None:
             prior = limit_speed(self._prior[1], prior, self.t_last - self._prior[0], self.config.max_prior_speed_mps)
