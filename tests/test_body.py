@@ -122,6 +122,19 @@ def test_an_arm_pointing_at_the_camera():
     assert np.linalg.norm(obs.position_robot - hand_center(poses[-1])) < 0.03
 
 
+def test_a_person_who_walks_off_with_the_arm_held_out_is_followed():
+    """Standing with the hand held out 0.45 m in front (the chest is held where they stand: the
+    arm hides part of the torso), then walking towards the robot at 0.8 m/s with the arm still
+    out: the chest follows them along the approach. (Held for good it fell 0.45 m behind; the
+    arm still pulls the measured chest some 15 cm sideways.)"""
+    ys = [2.2] * 6 + list(2.2 - 0.8 * np.arange(1, 25) / 30)
+    poses = [standing(x=0.1, y=y, hand=[0.1, y - 0.45, 1.05]) for y in ys]
+    out = track(poses)
+    along = [abs(est.chest[1] - poses[k][B.CHEST][1]) for k, (est, _) in enumerate(out)]
+    assert max(along[:6]) < 0.03  # standing: held
+    assert max(along[-12:]) < 0.1
+
+
 def test_a_hand_in_profile_is_found_on_the_camera_side():
     """Passing the robot with the right side towards it: the right hand hangs between the
     camera and the hip; the body finder picks it, not the thigh behind it."""

@@ -123,7 +123,7 @@ def test_eval_says_how_many_scores_are_on_motions_the_model_was_fitted_on(dev_se
     result = evaluate(motions, [CONFIGS["learned"], CONFIGS["extended"], CONFIGS["fix+lin+tf"]])
     assert result.n_motions == 3 and result.trained_on == {"learned": 2, "extended": 2}
     assert result.to_json()["trained_on"] == {"learned": 2, "extended": 2}
-    assert "learned: fitted on 2 of these 3" in format_table(result)
+    assert "learned, extended: fitted on 2 of these 3 (by name), so their figures are optimistic" in format_table(result)
     other = tmp_path / "w.npz"
     load_mlp(LEARNED_WEIGHTS).save(other, {"trained_motions": ["motion_normal_260"]}, None, None)
     cfg = resolve_configs([f"learned:weights_file={other}"])[0]

@@ -43,9 +43,13 @@ def format_table(result: EvalResult) -> str:
     for name, s in summary.items():
         if s["spread_coverage_90"] is not None:
             lines.append(f"{name}: its predicted 90 % region held the reference OTP in {100 * s['spread_coverage_90']:.1f} % of frames")
+    by_count: dict[int, list[str]] = {}
     for name, n in result.trained_on.items():
-        lines.append(f"{name}: fitted on {n} of these {result.n_motions} (by name), so its figures are optimistic; "
-                     "docs/eval_renders_cv.py scores learned on renders with networks that did not see them")
+        by_count.setdefault(n, []).append(name)
+    for n, names in by_count.items():  # one line for configurations fitted on the same motions
+        lines.append(f"{', '.join(names)}: fitted on {n} of these {result.n_motions} (by name), so "
+                     f"{'its' if len(names) == 1 else 'their'} figures are optimistic; "
+                     "docs/eval_renders_cv.py scores learned on renders with models that did not see them")
     lines += _truth_replay_lines(result)
     tr = result.tracking
     if tr is not None:

@@ -62,6 +62,11 @@ class BodyConfig:
     arm_radius_m: float = 0.12  # band points this close to a reaching arm (shoulder to hand) are not torso
     reach_ahead_m: float = 0.25  # a hand this far in front of the chest reaches out
     still_mps: float = 0.3  # a person slower than this stands still
+    #: a standing person's chest is held while they reach, until the measured one has moved
+    #: this far towards or away from the robot: they walked off with the arm still out. Dev
+    #: renders (seeds 0 and 1), chest p95 13.9 -> 12.6 and 14.6 -> 12.5 cm; held for good, the
+    #: chest of motion_normal_52 stayed 50 cm behind its walker for 0.9 s
+    hold_m: float = 0.10
     default_height_m: float = 1.6  # until the head has been seen (dev renders: a median 1.57)
     velocity_window_s: float = 0.5  # chest velocity: least-squares slope over this span
     heading_speed_mps: float = 0.6  # from this walking speed on, the heading leans on the walking direction
@@ -74,6 +79,7 @@ class BodyConfig:
             and 0.0 < self.min_part_m2 <= self.min_area_m2 < 5.0
             and 0.05 <= self.max_jump_m <= 5.0 and 0.3 < self.chest_ratio < 1.0 and 0.0 < self.band[0] < self.band[1] < 1.0
             and 0.0 <= self.torso_depth_m <= 0.5 and 0.5 <= self.default_height_m <= 2.5 and self.velocity_window_s > 0
+            and 0.0 <= self.hold_m <= 2.0
         )
         if not ok:
             raise ValueError("body config: absurd parameter value")
@@ -192,8 +198,11 @@ class BodyTracker:
             chest = np.array([*(front[:2] + cfg.torso_depth_m * ray / max(np.linalg.norm(ray), 1e-6)), cfg.chest_ratio * height])
             if reaching and predicted is not None and last.standing:
                 # a person standing still while reaching stays where they are: the arm in front
-                # hides part of the torso and would pull its median sideways
-                chest[:2] = predicted[:2]
+                # hides part of the torso and would pull its median sideways. Not once the
+                # measured chest has left along the heading: the held chest's velocity is its
+                # own, so a person who walks off with the arm out would be held for good
+                if abs(float((chest[:2] - predicted[:2]) @ last.heading)) <= cfg.hold_m:
+                    chest[:2] = predicted[:2]
             self._measured_t = t
         if cut:
             est.status, est.reason = BodyStatus.PARTIAL, "the torso is cut by the edge of the image"
