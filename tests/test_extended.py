@@ -139,6 +139,24 @@ def test_a_walking_take_ends_where_the_hand_stops(cfg):
     assert all(s.weight == 0.0 for s in steps if s.phase is not Phase.IDLE)
 
 
+@BOTH
+def test_a_body_track_lost_for_a_while_holds_the_last_chest(cfg):
+    """The chest lost for 0.4 s of a walker's approach (the torso cut by the image's edge, no
+    person found): the prediction carries on from the last chest seen (extended's linear prior
+    drifts by up to 0.18 m as the walker moves on 0.32 m from it) and ends where the hand stops,
+    as with the chest all along. It never falls back on the start position, 0.8 m behind (0.7 m
+    off until this release)."""
+    m = walking_take()
+    lost = (m.t >= 1.1) & (m.t < 1.5)
+    pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
+    steps = [pred.update(float(t), m.hand[k], None if lost[k] else m.chest[k]) for k, t in enumerate(m.t)]
+    clean = run(m, cfg=cfg)
+    during = [np.linalg.norm(s.integrated - c.integrated) for s, c, gone in zip(steps, clean, lost) if gone and s.integrated is not None]
+    assert during and max(during) < 0.2
+    assert np.linalg.norm(final(steps) - m.reference_otp) < 0.03
+    assert all(s.weight == 0.0 for s in steps if s.phase is not Phase.IDLE)  # walking throughout
+
+
 def test_walking_prior_has_the_provenance_it_claims(dev_set):
     """WALKING_WEIGHTS are what docs/fit_extended.py fits on dev motions 0-249."""
     import sys

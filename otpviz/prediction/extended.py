@@ -166,6 +166,7 @@ class ExtendedPredictor:
         self.rel = _Track(cfg.hand_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
         self.hand = _Track(cfg.end_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
         self.closing: deque = deque()  # (t, the hand's closing speed on the prediction, m/s)
+        self.chest_seen = False  # the body track has given a chest
         self.rel_history: deque = deque()  # (t, relative hand, relative speed)
         self.t_last = -math.inf
         self.dt = 0.0  # the latest observation interval, s
@@ -217,18 +218,22 @@ class ExtendedPredictor:
 
     # -- steps -------------------------------------------------------------------------------
 
-    def _chest(self, body_position) -> np.ndarray:
-        """The chest this step: the body track's, else the annotated initial position."""
-        if body_position is None:
-            return self.human
-        chest = np.asarray(body_position, dtype=float)
-        return chest if chest.shape == (3,) and np.isfinite(chest).all() else self.human
+    def _chest(self, body_position) -> np.ndarray | None:
+        """The chest this step: the body track's; while that is lost, None (the tracks keep the
+        last one and its velocity); before the body track has given one, the annotated initial
+        position."""
+        chest = None if body_position is None else np.asarray(body_position, dtype=float)
+        if chest is not None and chest.shape == (3,) and np.isfinite(chest).all():
+            self.chest_seen = True
+            return chest
+        return None if self.chest_seen else self.human
 
-    def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray):
+    def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray | None):
         """Feed the tracks; (chest, its horizontal velocity, relative hand, its velocity)."""
         self.hand.add(t, hand)
-        self.body.add(t, chest)
-        self.recent_body.add(t, chest)
+        if chest is not None:
+            self.body.add(t, chest)
+            self.recent_body.add(t, chest)
         c = self.body.last
         v_c = self.body.velocity()
         v_c[2] = 0.0

@@ -260,9 +260,11 @@ class ReachFeatures:
         self.hand = _Track(max(FEATURE_LAGS_S) + 0.1, max_speed_mps, max_rejected)
         self.chest = _Track(CHEST_VELOCITY_S, max_speed_mps, max_rejected)
 
-    def add(self, t: float, hand: np.ndarray, chest: np.ndarray) -> None:
+    def add(self, t: float, hand: np.ndarray, chest: np.ndarray | None) -> None:
+        """A frame's hand and chest; chest None: lost (its track keeps the last)."""
         self.hand.add(t, hand)
-        self.chest.add(t, chest)
+        if chest is not None:
+            self.chest.add(t, chest)
 
     def vector(self, robot: np.ndarray) -> np.ndarray:
         """(len(FEATURE_NAMES),) features; needs one sample added."""
@@ -300,7 +302,7 @@ class LearnedPredictor(ExtendedPredictor):
         self._x: np.ndarray | None = None  # this step's features, once the walking prior computed them
         self._prior: tuple[float, np.ndarray] | None = None  # (t, the walking prior then)
 
-    def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray):
+    def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray | None):
         self.features.add(t, hand, chest)
         self._ensemble_std = None
         return super()._observe(t, hand, chest)
