@@ -64,8 +64,8 @@ class BodyConfig:
     still_mps: float = 0.3  # a person slower than this stands still
     #: a standing person's chest is held while they reach, until the measured one has moved
     #: this far towards or away from the robot: they walked off with the arm still out. Dev
-    #: renders (seeds 0 and 1), chest p95 13.9 -> 12.6 and 14.6 -> 12.5 cm; held for good, the
-    #: chest of motion_normal_52 stayed 50 cm behind its walker for 0.9 s
+    #: renders (seeds 0-3), chest p95 13.9-15.2 -> 12.6-12.7 cm; held for good, the chest of
+    #: motion_normal_52 stayed 50 cm behind its walker for 0.9 s
     hold_m: float = 0.10
     default_height_m: float = 1.6  # until the head has been seen (dev renders: a median 1.57)
     velocity_window_s: float = 0.5  # chest velocity: least-squares slope over this span
