@@ -49,9 +49,10 @@ class LearnedConfig(ExtendedConfig):
     name: str = "learned"
     description: str = "extended, its walking prior half an MLP and trees and its walking end a learnt time to transfer (on the hand and chest)"
     weights_file: str = ""
-    #: the walking prior is this share of the MLP's and the rest extended's linear prior. On
-    #: dev renders (seeds 0, 2) the MLP alone got 48-49 % in the coarse box end to end (the
-    #: linear prior 61 %) and half of each 60-63 %, with the lead figures as good or better
+    #: the walking prior is this share of the learnt one (the mean of the MLP's and the trees')
+    #: and the rest extended's linear prior. On dev renders (seeds 0, 2) the MLP alone got
+    #: 48-49 % in the coarse box end to end (the linear prior 61 %) and half of each 60-63 %,
+    #: with the lead figures as good or better; with the trees 0.5 stays best on CV
     mlp_share: float = 0.5
     #: a walking person's reach ends once the estimated time to the transfer is this short (s). In
     #: a 5-fold CV on dev 0-249 (docs/learned.md) 0.0 s put 84.4 % of the ends inside 10 cm (0.03 s:
