@@ -285,7 +285,8 @@ def test_bad_trees_are_a_one_line_error_naming_the_file(tmp_path):
     mlp = load_mlp(LEARNED_WEIGHTS)
     trees = _two_trees()
     for name, bad in {"feature": Trees(trees.baseline, trees.feature + 100, trees.threshold, trees.leaf),
-                      "nan": Trees(trees.baseline, trees.feature, trees.threshold * np.nan, trees.leaf)}.items():
+                      "nan": Trees(trees.baseline, trees.feature, trees.threshold * np.nan, trees.leaf),
+                      "text": Trees(trees.baseline, trees.feature, trees.threshold, trees.leaf.astype(str))}.items():
         path = tmp_path / f"{name}.npz"
         mlp.save(path, {}, None, None, bad)
         with pytest.raises(UnknownConfigError, match="bad trees") as exc:

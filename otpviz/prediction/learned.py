@@ -240,6 +240,7 @@ def _checked_trees(path: str, baseline, feature, threshold, leaf) -> Trees:
     n_trees, n_leaves = leaf.shape[:2] if leaf.ndim == 3 else (0, 0)
     if (n_trees == 0 or n_leaves & (n_leaves - 1) or leaf.shape[2] != 3 or baseline.shape != (3,)
             or feature.shape != (n_trees, n_leaves - 1) or threshold.shape != feature.shape or feature.dtype.kind not in "iu"
+            or {threshold.dtype.kind, leaf.dtype.kind, baseline.dtype.kind} != {"f"}
             or not 0 <= feature.min() <= feature.max() < len(FEATURE_NAMES) or np.isnan(threshold).any()
             or not (np.isfinite(leaf).all() and np.isfinite(baseline).all())):
         raise ValueError(f"{path}: bad trees (leaves {leaf.shape}, nodes {feature.shape} {feature.dtype}, "
