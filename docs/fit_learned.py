@@ -128,6 +128,8 @@ def fit_trees(x: np.ndarray, y: np.ndarray, n_trees: int = TREES, depth: int = T
     feature = np.zeros((n_trees, 2**depth - 1), np.intp)
     threshold = np.full((n_trees, 2**depth - 1), np.inf)
     leaf = np.zeros((n_trees, 2**depth, y.shape[1]))
+    rows = np.arange(n)
+    score = lambda r, c: (r**2).sum(axis=-1) / (c + TREE_L2)  # noqa: E731  (the squared error's fall)
     for t in range(n_trees):
         node = np.zeros(n, np.intp)
         for d in range(depth):
@@ -138,7 +140,6 @@ def fit_trees(x: np.ndarray, y: np.ndarray, n_trees: int = TREES, depth: int = T
             total = np.stack([np.bincount(cells, np.repeat(residual[:, a], n_features), size) for a in range(y.shape[1])],
                              axis=-1).reshape(*shape, -1).cumsum(axis=2)
             n_all, r_all = count[:, :, -1:], total[:, :, -1:]
-            score = lambda r, c: (r**2).sum(axis=-1) / (c + TREE_L2)  # noqa: E731  (the squared error's fall)
             gain = score(total, count) + score(r_all - total, n_all - count) - score(r_all, n_all)
             gain[(count < TREE_MIN_LEAF) | (n_all - count < TREE_MIN_LEAF)] = -np.inf
             gain = gain.reshape(2**d, -1)
@@ -148,10 +149,10 @@ def fit_trees(x: np.ndarray, y: np.ndarray, n_trees: int = TREES, depth: int = T
             for p in np.flatnonzero(splits):
                 feature[t, 2**d - 1 + p] = f_best[p]
                 threshold[t, 2**d - 1 + p] = edges[f_best[p]][b_best[p]]
-            node = 2 * node + (splits[node] & (bins[np.arange(n), f_best[node]] > b_best[node]))
-        frames = np.bincount(node, minlength=2**depth)
+            node = 2 * node + (splits[node] & (bins[rows, f_best[node]] > b_best[node]))
+        in_leaf = np.bincount(node, minlength=2**depth)
         for a in range(y.shape[1]):
-            leaf[t, :, a] = TREE_LEARNING_RATE * np.bincount(node, residual[:, a], 2**depth) / (frames + TREE_L2)
+            leaf[t, :, a] = TREE_LEARNING_RATE * np.bincount(node, residual[:, a], 2**depth) / (in_leaf + TREE_L2)
         residual -= leaf[t][node]
     return Trees(baseline, feature, threshold, leaf)
 

@@ -143,12 +143,12 @@ def trained_motions(config) -> frozenset[str]:
     ``learned``'s weights list theirs in their provenance; ``extended``'s linear prior (half of
     ``learned``'s) was fitted on the same dev motions 0-249 (docs/fit_extended.py); the paper's
     configurations fit nothing."""
-    names: set[str] = set()
+    files: set[Path] = set()
     if isinstance(config, LearnedConfig):
-        names |= set(_listed_motions(Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS))
+        files.add(Path(config.weights_file).resolve() if config.weights_file else LEARNED_WEIGHTS.resolve())
     if isinstance(config, ExtendedConfig) and config.walking_weights == ExtendedConfig().walking_weights:  # learned too
-        names |= set(_listed_motions(LEARNED_WEIGHTS))
-    return frozenset(names)
+        files.add(LEARNED_WEIGHTS.resolve())
+    return frozenset(name for f in files for name in _listed_motions(f))  # each file read once
 
 
 def _listed_motions(weights: Path) -> list[str]:

@@ -314,8 +314,10 @@ class LearnedPredictor(ExtendedPredictor):
         self._x = self.features.vector(self.robot)
         members = self.mlp.members(self._x)
         self._ensemble_std = share * members.std(axis=0)
-        offset = members.mean(axis=0) if self.trees is None else 0.5 * (members.mean(axis=0) + self.trees(self._x))
-        learnt = hand + offset
+        learnt = members.mean(axis=0)  # OTP - hand
+        if self.trees is not None:
+            learnt = 0.5 * (learnt + self.trees(self._x))
+        learnt = hand + learnt
         prior = share * learnt + (1.0 - share) * super()._walking_prior(hand, c, v_c)
         if self._prior is not None:
             prior = limit_speed(self._prior[1], prior, self.t_last - self._prior[0], self.config.max_prior_speed_mps)
