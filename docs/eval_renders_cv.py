@@ -9,8 +9,10 @@ docs/fit_learned.py that left its motion out (that fold's networks, trees, linea
 spread fitted across the folds), and each render of 250-299 through the shipped weights. Prints
 the issue's lines (fit_learned.headline, in %) for 0-249, 250-299 and all, per directory.
 
-Trains the folds first, as fit_learned does (about 4 minutes), then tracks every recording
-(about 90 s for 291 renders at 424x240). docs/learned.md ("End to end") has the figures.
+Trains the folds first, as fit_learned does, on the files and on renders of fit_learned's
+RENDER_SEEDS (about 15 minutes), then tracks every recording (about 90 s for 291 renders at
+424x240). A fold's models saw renders of the other folds' motions only, so renders of any seed
+are fair to score. docs/learned.md ("End to end") has the figures.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ def main() -> None:
     dev, _ = fl.dev_split(args.dataset)
     print(f"training the {fl.FOLDS} folds on {len(dev)} motions", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        folds, _ = fl.cross_validation(dev, Path(tmp))
+        folds, _ = fl.cross_validation(dev, Path(tmp), fl.tracked_renders(args.dataset, {m.name for m in dev}))
         for directory, recordings in render_sets:
             trained, held = scores_by_fold(recordings, folds)
             for label, s in (("0-249, by fold", trained), ("250-299, shipped", held), ("all", trained + held)):

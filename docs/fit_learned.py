@@ -3,9 +3,11 @@
     .venv/bin/python docs/fit_learned.py [DATASET] [--out F.npz]
 
 Targets: OTP - hand at every frame of the last TRAIN_WINDOW_S before the transfer of the valid dev
-motions 0-249 (250-299 stay held out), as recorded and in NOISY_COPIES copies, each turned about the
-vertical through the robot by up to TURN_DEG and with depth tracking's errors simulated; features
-computed as the predictor computes them (:class:`ReachFeatures`, frame by frame). Plain numpy: an
+motions 0-249 (250-299 stay held out), as recorded, in NOISY_COPIES copies, each turned about the
+vertical through the robot by up to TURN_DEG and with depth tracking's errors simulated, and as the
+depth pipeline sees them: rendered from their skeletons (``otpviz synth``, noise seeds RENDER_SEEDS)
+and tracked (:func:`tracked_renders`, about 5 minutes a seed on 2 cores); features computed as the
+predictor computes them (:class:`ReachFeatures`, frame by frame). Plain numpy: an
 ensemble of MEMBERS networks of two tanh layers of HIDDEN, Adam on the mean squared error with an L2
 penalty, float64, fixed seeds, so the same data give the same weights. Prints and stores in the
 weights file (``provenance``) the 5-fold cross-validated figures of ``learned`` on 0-249 (folds by
@@ -33,13 +35,17 @@ from pathlib import Path
 import numpy as np
 from fit_extended import fit as fit_linear_prior
 
-from otpviz.evaluation.datasets import find_motion_files, load_motion
+from otpviz.evaluation.datasets import Motion, find_motion_files, load_motion
 from otpviz.evaluation.metrics import summarize
+from otpviz.evaluation.parallel import default_workers, fan_out, render_all
+from otpviz.evaluation.recordings import tracked_motion
 from otpviz.evaluation.runner import evaluate
+from otpviz.geometry import Intrinsics
 from otpviz.prediction.extended import ExtendedConfig
 from otpviz.prediction.learned import (
     FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, Mlp, ReachFeatures, SpreadModel, Trees,
 )
+from otpviz.sources.synthetic import plan_renders
 from otpviz.types import Phase
 
 TRAIN_WINDOW_S = 1.5
@@ -55,6 +61,11 @@ HAND_NOISE_M = 0.015
 CHEST_DRIFT_M, CHEST_DRIFT_S, CHEST_NOISE_M = 0.04, 0.5, 0.01
 LOST_SHARE = 0.07
 TURN_DEG = 15.0  # each copy is turned by up to this much: approaches differ in direction
+#: every trained-on motion is also rendered once with each of these noise seeds and tracked (two
+#: seeds, 2 and 3, did no better end to end than one); the other seeds are left for the
+#: end-to-end check (docs/eval_renders_cv.py)
+RENDER_SEEDS = (2,)
+RENDER_RESOLUTION, RENDER_FPS = (424, 240), 30  # otpviz synth's defaults
 HELD_OUT_FROM = 250  # dev motions with this index or more are never trained on
 FOLDS = 5
 SPREAD_COVERAGE = 0.9
@@ -72,12 +83,13 @@ def motion_index(motion) -> int:
     return int(motion.name.rsplit("_", 1)[1])
 
 
-def frames(motions, seed: int = SEED):
+def frames(motions, seed: int = SEED, tracked: dict[str, list[Motion]] | None = None):
     """(motion index, copy, motion, t, features, hand) at every frame a predictor would see of
     each motion and of its NOISY_COPIES copies, each turned (:func:`turned`) and with depth
-    tracking's errors simulated (:func:`tracking_noise`; copy 0 is the motion as recorded).
-    ``motion`` is the copy's (its reference OTP turned with it); ``features`` is the
-    :class:`ReachFeatures` fed up to that frame."""
+    tracking's errors simulated (:func:`tracking_noise`; copy 0 is the motion as recorded), then
+    of its tracked renders in ``tracked`` (by name; :func:`tracked_renders`). ``motion`` is the
+    copy's (its reference OTP turned with it; a render's in the render's frame); ``features`` is
+    the :class:`ReachFeatures` fed up to that frame."""
     rng = np.random.default_rng(seed)
     for j, recorded in enumerate(motions):
         for copy in range(1 + NOISY_COPIES):
@@ -88,14 +100,44 @@ def frames(motions, seed: int = SEED):
                 t = float(m.t[k])
                 feats.add(t, hand[k], chest[k])
                 yield j, copy, m, t, feats, hand[k]
+        for copy, m in enumerate((tracked or {}).get(recorded.name, ()), start=1 + NOISY_COPIES):
+            feats, seen = ReachFeatures(), False
+            for k, t in enumerate(m.t):
+                chest = m.chest[k] if np.isfinite(m.chest[k]).all() else None
+                seen = seen or chest is not None
+                # as the predictor: the last chest while the body is lost, the initial position before one
+                feats.add(float(t), m.hand[k], chest if chest is not None or seen else m.human_position)
+                yield j, copy, m, float(t), feats, m.hand[k]
 
 
-def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def tracked_renders(folder: Path, names: set[str], seeds: tuple[int, ...] = RENDER_SEEDS,
+                    workers: int | None = None) -> dict[str, list[Motion]]:
+    """Each motion of ``folder`` named in ``names`` as the depth pipeline sees it, once per noise
+    seed: its skeleton rendered (``otpviz synth --suite dynamic``) into a temporary folder and
+    tracked (:func:`otpviz.evaluation.recordings.tracked_motion`). Name -> [one Motion a seed]."""
+    intr = Intrinsics.d435_depth(*RENDER_RESOLUTION)
+    workers = workers or default_workers()
+    out: dict[str, list[Motion]] = {}
+    for seed in seeds:
+        with tempfile.TemporaryDirectory() as tmp:
+            jobs = [j for j in plan_renders(Path(tmp), RENDER_FPS, seed, suite="dynamic", dataset=folder) if j[0].stem in names]
+            print(f"rendering {len(jobs)} motions with noise seed {seed}, {workers} workers", flush=True)
+            _, failures = render_all(jobs, intr, RENDER_FPS, seed, workers)
+            paths = [p for p, _ in jobs]
+            tracked, more = fan_out(tracked_motion, paths, [p.stem for p in paths], workers)
+            if failures or more:
+                raise SystemExit(f"{(failures + more)[0].name}: {(failures + more)[0].message}")
+            for m in tracked:
+                out.setdefault(m.name, []).append(m)
+    return out
+
+
+def samples(motions, seed: int = SEED, tracked: dict[str, list[Motion]] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(features, OTP - hand) over the training window of each motion and its copies
     (:func:`frames`); then (features, time to the transfer (N, 1)) over the time-to-transfer
     network's frames of the same copies."""
     xs, ys, xt, ts = [], [], [], []
-    for _, _, m, t, feats, hand in frames(motions, seed):
+    for _, _, m, t, feats, hand in frames(motions, seed, tracked):
         if m.transfer_time - TTT_BEFORE_S <= t <= m.transfer_time + TTT_AFTER_S:
             x = feats.vector(m.robot_position)
             xt.append(x)
@@ -106,9 +148,10 @@ def samples(motions, seed: int = SEED) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return np.array(xs), np.array(ys), np.array(xt), np.array(ts)
 
 
-def train_all(motions, seed: int) -> tuple[Mlp, Mlp, Trees]:
-    """The OTP ensemble, the time-to-transfer ensemble and the OTP trees, trained on ``motions``."""
-    x, y, xt, ts = samples(motions)
+def train_all(motions, seed: int, tracked: dict[str, list[Motion]] | None = None) -> tuple[Mlp, Mlp, Trees]:
+    """The OTP ensemble, the time-to-transfer ensemble and the OTP trees, trained on ``motions``
+    (and the tracked renders of them in ``tracked``)."""
+    x, y, xt, ts = samples(motions, tracked=tracked)
     return train(x, y, seed=seed), train(xt, ts, seed=seed + TTT_SEED_OFFSET, epochs=TTT_EPOCHS), fit_trees(x, y)
 
 
@@ -304,16 +347,17 @@ def dev_split(folder: Path) -> tuple[list, list]:
     return [m for m in motions if motion_index(m) < HELD_OUT_FROM], [m for m in motions if motion_index(m) >= HELD_OUT_FROM]
 
 
-def cross_validation(dev: list, work: Path) -> tuple[list[tuple[LearnedConfig, list]], SpreadModel]:
+def cross_validation(dev: list, work: Path, tracked: dict[str, list[Motion]] | None = None) -> tuple[list[tuple[LearnedConfig, list]], SpreadModel]:
     """([(fold k's ``learned``, the motions of ``dev`` it did not see)], the spread model fitted on
     their predictions). Fold k's networks and linear prior (``extended``'s, refitted: the
-    shipped one saw every fold) were trained on the other folds; weights files go to ``work``."""
+    shipped one saw every fold) were trained on the other folds (and their tracked renders in
+    ``tracked``); weights files go to ``work``."""
     folds = np.array_split(np.random.default_rng(SEED).permutation(len(dev)), FOLDS)
     folded = []
     for k, fold in enumerate(folds):
         test = set(fold.tolist())
         train_on = [m for i, m in enumerate(dev) if i not in test]
-        nets = train_all(train_on, seed=SEED + 100 * (k + 1))
+        nets = train_all(train_on, seed=SEED + 100 * (k + 1), tracked=tracked)
         prior = tuple(map(tuple, fit_linear_prior(train_on, ExtendedConfig())))
         folded.append((nets, prior, config(save_weights(nets, work), prior), [dev[i] for i in sorted(test)]))
     spread = fit_spread(*(np.concatenate(a) for a in zip(*(spread_samples(c, ms) for _, _, c, ms in folded))))
@@ -324,11 +368,12 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp, Trees], SpreadModel, dict]:
     """The shipped models (OTP networks, time-to-transfer networks, OTP trees; trained on all of
     0-249), the spread model and their provenance."""
     dev, held_out = dev_split(folder)
+    tracked = tracked_renders(folder, {m.name for m in dev})
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        folds, spread = cross_validation(dev, work)
+        folds, spread = cross_validation(dev, work, tracked)
         cv_scores = [s for cfg, ms in folds for s in scores(cfg, ms)]
-        nets = train_all(dev, seed=SEED)
+        nets = train_all(dev, seed=SEED, tracked=tracked)
         held = headline(scores(config(save_weights(nets, work, spread)), held_out))
     cv = headline(cv_scores)
     prov = {
@@ -345,7 +390,9 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp, Trees], SpreadModel, dict]:
                                   f"the transfer clipped at {TTT_CLIP_S} s, from {TTT_BEFORE_S} s before it to {TTT_AFTER_S} s after",
         "augmentation": f"{NOISY_COPIES} copies of each motion, each turned about the vertical through the robot by "
                         f"U(-{TURN_DEG:g}, {TURN_DEG:g}) deg: hand noise {HAND_NOISE_M} m, chest drift {CHEST_DRIFT_M} m "
-                        f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped",
+                        f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped; and each motion "
+                        f"rendered from its skeleton (otpviz synth {RENDER_RESOLUTION[0]}x{RENDER_RESOLUTION[1]} at {RENDER_FPS} fps, "
+                        f"noise seeds {', '.join(map(str, RENDER_SEEDS))}) and tracked by the depth pipeline",
         "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share}, end_ttt_s {LearnedConfig().end_ttt_s}, "
                         f"max_prior_speed_mps {LearnedConfig().max_prior_speed_mps})",
         "features": list(FEATURE_NAMES),

@@ -89,13 +89,15 @@ def test_other_weights_can_be_named_on_the_command_line(tmp_path):
 
 
 def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
-    """docs/fit_learned.py on dev 0-249 (the shipped model only, not its cross-validation nor
-    the spread model fitted on it)."""
+    """docs/fit_learned.py on dev 0-249 and their tracked renders (the shipped model only, not its
+    cross-validation nor the spread model fitted on it). Renders and tracks 243 motions: minutes."""
     fl = _fit_learned()
 
     dev, _ = fl.dev_split(dev_set)
     assert provenance()["trained_motions"] == sorted(m.name for m in dev)
-    mlp, ttt, trees = fl.train_all(dev, seed=fl.SEED)
+    tracked = fl.tracked_renders(dev_set, {m.name for m in dev})
+    assert sorted(tracked) == sorted(m.name for m in dev) and all(len(v) == len(fl.RENDER_SEEDS) for v in tracked.values())
+    mlp, ttt, trees = fl.train_all(dev, seed=fl.SEED, tracked=tracked)
     for trained, shipped in zip((mlp, ttt), (load_mlp(LEARNED_WEIGHTS), load_time_to_transfer(LEARNED_WEIGHTS)), strict=True):
         np.testing.assert_allclose(trained.mean, shipped.mean, rtol=1e-9)
         for (w, b), (w0, b0) in zip(trained.layers, shipped.layers, strict=True):
@@ -323,6 +325,51 @@ def test_a_turned_training_copy_is_the_same_handover_from_another_direction():
                                np.linalg.norm(m.reference_otp - hand, axis=1), atol=1e-12)
     np.testing.assert_array_equal(q.t, m.t)
     assert q.transfer_time == m.transfer_time and q.robot_position is m.robot_position
+
+
+def test_a_tracked_render_is_a_training_copy_fed_as_the_predictor_feeds_its_chest():
+    """A tracked render's frames follow the motion's simulated copies. Its chest is what a
+    predictor uses: the initial position before the body track gives one, the last one while it
+    is lost (NaN rows)."""
+    from otpviz.evaluation.datasets import Motion
+
+    fl = _fit_learned()
+    robot, human = np.array([0.0, 0.0, 1.1]), np.array([0.0, 1.52, 1.3])
+    t = np.arange(8) / 30
+    hand = np.column_stack([np.linspace(0.0, 0.2, 8), np.full(8, 1.0), np.full(8, 1.0)])
+    chest = np.full((8, 3), np.nan)
+    chest[2:5], chest[6:] = [0.0, 1.5, 1.3], [0.0, 1.45, 1.3]
+    motion = Motion(name="m_0", t=t, hand=hand, robot_position=robot, human_position=human, reference_otp=[0.0, 0.6, 1.0],
+                    transfer_time=0.2, chest=np.tile(human, (8, 1)))
+    render = Motion(name="m_0", t=t, hand=hand + [0.0, 0.0, 0.01], robot_position=robot, human_position=human,
+                    reference_otp=np.array([0.0, 0.6, 1.02]), transfer_time=0.2, chest=chest)
+    rows = [(m, float(tt), x.vector(robot), h) for _, copy, m, tt, x, h in fl.frames([motion], tracked={"m_0": [render]})
+            if copy == 1 + fl.NOISY_COPIES]
+    assert [r[0] for r in rows] == [render] * 8 and [r[1] for r in rows] == list(t)
+    expected = [human, human, *[[0.0, 1.5, 1.3]] * 4, *[[0.0, 1.45, 1.3]] * 2]
+    np.testing.assert_allclose([r[2][3:6] for r in rows], np.array(expected) - robot, atol=1e-12)  # chest - robot
+    np.testing.assert_allclose([r[3] for r in rows], render.hand, atol=1e-12)
+    # without renders the copies are the motion's alone
+    assert {copy for _, copy, *_ in fl.frames([motion])} == set(range(1 + fl.NOISY_COPIES))
+
+
+def test_a_tracked_recording_is_the_pipelines_hand_and_chest_with_the_sidecars_reference():
+    """The bundled recording through the depth pipeline (tracked_motion): the frames where the
+    hand is tracked, near the sidecar's ground truth, in the sidecar's frame."""
+    from otpviz.evaluation.recordings import tracked_motion
+    from otpviz.sources.annotations import read_annotation
+
+    path = Path(__file__).resolve().parents[1] / "recordings/standing_handover.db3"
+    ann = read_annotation(path)
+    m = tracked_motion(path)
+    assert m.name == "standing_handover" and 0.8 * ann.raw["n_frames"] <= len(m.t) <= ann.raw["n_frames"]
+    assert np.all(np.diff(m.t) > 0) and np.isfinite(m.hand).all() and m.chest.shape == m.hand.shape
+    assert np.isfinite(m.chest).all(axis=1).mean() > 0.8
+    errors = np.linalg.norm(m.hand - np.array([ann.truth_at(t) for t in m.t]), axis=1)
+    assert np.median(errors) < 0.03
+    np.testing.assert_array_equal(m.reference_otp, ann.reference_otp)
+    np.testing.assert_array_equal(m.robot_position, ann.robot_position)
+    assert m.transfer_time == ann.transfer_time
 
 
 def test_the_spread_fit_recovers_gaussian_errors_in_closed_form():

@@ -191,6 +191,24 @@ def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Non
     return scores, sink
 
 
+def tracked_motion(path: Path) -> Motion:
+    """A recording as the depth pipeline gives it to a predictor: the tracked hand and the body
+    tracker's chest (robot frame; NaN while the body is lost) at every frame where the hand is
+    tracked, with the sidecar's robot, human and reference OTP (docs/fit_learned.py trains on
+    these). One task of a batch."""
+    ann = read_annotation(path)
+    sink = EvalSink([PredictorConfig().name], transfer_time=ann.transfer_time)
+    with RecordingSource(path) as source:
+        run(source, build_session([PredictorConfig()], ann), [sink])
+    if sink.span_s is None:
+        raise DataError(f"{path}: no depth frames")
+    hand = np.array(sink.hand).reshape(-1, 3)
+    seen = np.isfinite(hand).all(axis=1)
+    return Motion(name=path.stem, t=np.array(sink.times)[seen], hand=hand[seen], chest=np.array(sink.chest).reshape(-1, 3)[seen],
+                  robot_position=ann.robot_position, human_position=ann.human_position, reference_otp=ann.reference_otp,
+                  transfer_time=ann.transfer_time)
+
+
 def evaluate_recordings(
     recordings: list[Path], configs: list[PredictorConfig], on_recording: Callable[[Path], None] | None = None,
     workers: int = 1, scheduler: str | None = None,
