@@ -110,9 +110,9 @@ class OTPPredictor:
 
     ``robot_position`` is the robot's chest and ``human_position`` the human's chest at the
     start of the session (robot frame, m); they span the interaction space. The static OTP is
-    half-way between the robot and the human's chest at the handover start t_0: the
-    ``body_position`` passed with the observation at t_0 when the caller tracks the body, else
-    ``human_position``. (On the dev set of real walking handovers this reproduces the figures
+    half-way between the robot and the human's chest at the handover start t_0: the latest
+    ``body_position`` passed with an observation up to t_0 when the caller tracks the body (a body
+    track lost at t_0 keeps its last chest), else ``human_position``. (On the dev set of real walking handovers this reproduces the figures
     quoted for a straightforward implementation; the initial position alone scores lower.)
     """
 
@@ -134,6 +134,7 @@ class OTPPredictor:
         self._min_y = np.inf
         self._away_since: float | None = None
         self._last: PredictionStep | None = None
+        self._body = None  # the latest body_position given
 
     # -- public ------------------------------------------------------------------------------
 
@@ -152,8 +153,10 @@ class OTPPredictor:
 
     def update(self, t: float, hand_position, body_position=None) -> PredictionStep:
         """One hand observation: time ``t`` (s, strictly increasing), position (robot frame, m).
-        ``body_position``: the human's chest (m), if tracked; used once, at t_0."""
+        ``body_position``: the human's chest (m), if tracked; the latest one is used once, at t_0."""
         t, x = check_observation(t, hand_position, self._samples[-1][0] if self._samples else -math.inf)
+        if body_position is not None:
+            self._body = body_position
         sample = (t, *x.tolist())
         push_window(self._samples, sample, self.config.velocity_window_s)
         v = least_squares_velocity(self._samples)
@@ -168,7 +171,7 @@ class OTPPredictor:
         if self.phase is Phase.IDLE:
             if not self._intent(v):
                 return PredictionStep(t=t, phase=Phase.IDLE, speed_mps=speed)
-            self.start(t, x, body_position)
+            self.start(t, x, self._body)
             events.append(Event.INTENT)
             if self.ts is not None:
                 events.append(Event.DYNAMIC_USABLE)
