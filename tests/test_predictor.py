@@ -97,13 +97,15 @@ def test_static_otp_uses_the_body_position_at_intent():
 
 
 def test_a_body_track_lost_at_intent_keeps_its_last_chest():
-    """The body given until 3 frames before the reach starts, None from then on: the static OTP
-    is half-way to the last chest given, not to the session's initial human position."""
+    """The body given until 3 frames before the reach starts, then None, and NaN at t_0 (lost
+    too): the static OTP is half-way to the last chest given, not to the session's initial human
+    position."""
     m = reach()
     pred = OTPPredictor(CONFIGS["fix+lin+tf"], m.robot_position, m.human_position)
     body = m.human_position + [0.1, -0.4, 0.0]
     t0 = next(s.t for s in run(CONFIGS["fix+lin+tf"], m) if s.phase is not Phase.IDLE)
-    steps = [pred.update(t, x, body if t < t0 - 0.1 else None) for t, x in zip(m.t, m.hand)]
+    lost = lambda t: None if t < t0 else np.full(3, np.nan)  # noqa: E731
+    steps = [pred.update(t, x, body if t < t0 - 0.1 else lost(t)) for t, x in zip(m.t, m.hand)]
     s = next(s for s in steps if s.phase is not Phase.IDLE)
     assert s.t == t0
     np.testing.assert_allclose(s.static, 0.5 * (m.robot_position + body))

@@ -110,10 +110,11 @@ class OTPPredictor:
 
     ``robot_position`` is the robot's chest and ``human_position`` the human's chest at the
     start of the session (robot frame, m); they span the interaction space. The static OTP is
-    half-way between the robot and the human's chest at the handover start t_0: the latest
-    ``body_position`` passed with an observation up to t_0 when the caller tracks the body (a body
-    track lost at t_0 keeps its last chest), else ``human_position``. (On the dev set of real walking handovers this reproduces the figures
-    quoted for a straightforward implementation; the initial position alone scores lower.)
+    half-way between the robot and the human's chest at the handover start t_0: the latest finite
+    ``body_position`` passed up to t_0 when the caller tracks the body (a body track lost at t_0
+    keeps its last chest, as ``extended``'s does), else ``human_position``. (On the dev set of
+    real walking handovers this reproduces the figures quoted for a straightforward
+    implementation; the initial position alone scores lower.)
     """
 
     def __init__(self, config: PredictorConfig, robot_position, human_position) -> None:
@@ -134,7 +135,7 @@ class OTPPredictor:
         self._min_y = np.inf
         self._away_since: float | None = None
         self._last: PredictionStep | None = None
-        self._body = None  # the latest body_position given
+        self._body: np.ndarray | None = None  # the latest finite body_position given
 
     # -- public ------------------------------------------------------------------------------
 
@@ -155,8 +156,9 @@ class OTPPredictor:
         """One hand observation: time ``t`` (s, strictly increasing), position (robot frame, m).
         ``body_position``: the human's chest (m), if tracked; the latest one is used once, at t_0."""
         t, x = check_observation(t, hand_position, self._samples[-1][0] if self._samples else -math.inf)
-        if body_position is not None:
-            self._body = body_position
+        body = None if body_position is None else np.asarray(body_position, dtype=float)
+        if body is not None and body.shape == (3,) and np.isfinite(body).all():
+            self._body = body
         sample = (t, *x.tolist())
         push_window(self._samples, sample, self.config.velocity_window_s)
         v = least_squares_velocity(self._samples)
