@@ -88,6 +88,7 @@ def test_other_weights_can_be_named_on_the_command_line(tmp_path):
     assert json.loads(str(np.load(other)["provenance"]))["note"] == "predicts the hand itself"
 
 
+@pytest.mark.slow
 def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
     """docs/fit_learned.py on dev 0-249 and their tracked renders (the shipped model only, not its
     cross-validation nor the spread model fitted on it). Renders and tracks 243 motions: minutes."""
