@@ -42,6 +42,7 @@ from otpviz.evaluation.recordings import tracked_motion
 from otpviz.evaluation.runner import evaluate
 from otpviz.geometry import Intrinsics
 from otpviz.prediction.extended import ExtendedConfig
+from otpviz.sidecars import DataError
 from otpviz.prediction.learned import (
     FEATURE_NAMES, LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, Mlp, ReachFeatures, SpreadModel, Trees,
 )
@@ -414,7 +415,10 @@ def main(argv: list[str]) -> None:
         out = Path(args[i + 1])
         del args[i : i + 2]
     folder = Path(args[0]) if args else Path(__file__).resolve().parents[2] / "shared/datasets/dynamic-handover/dev"
-    (mlp, ttt, trees), spread, prov = fit(folder)
+    try:
+        (mlp, ttt, trees), spread, prov = fit(folder)
+    except DataError as exc:  # a missing folder, no skeletons to render: one line
+        raise SystemExit(f"fit_learned: {exc}") from None
     mlp.save(out, prov, spread, ttt, trees)
     print(f"wrote {out}")
     print(f"5-fold CV on 0-{HELD_OUT_FROM - 1}: {prov['cv_0-249']}")
