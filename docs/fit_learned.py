@@ -125,9 +125,10 @@ def tracked_renders(folder: Path, names: set[str], seeds: tuple[int, ...] = REND
             print(f"rendering {len(jobs)} motions with noise seed {seed}, {workers} workers", flush=True)
             _, failures = render_all(jobs, intr, RENDER_FPS, seed, workers)
             paths = [p for p, _ in jobs]
-            tracked, more = fan_out(tracked_motion, paths, [p.stem for p in paths], workers)
-            if failures or more:
-                raise SystemExit(f"{(failures + more)[0].name}: {(failures + more)[0].message}")
+            if not failures:  # a failed render leaves nothing to track
+                tracked, failures = fan_out(tracked_motion, paths, [p.stem for p in paths], workers)
+            if failures:
+                raise SystemExit(f"{failures[0].name}: {failures[0].message}")
             for m in tracked:
                 out.setdefault(m.name, []).append(m)
     return out

@@ -32,7 +32,7 @@ import numpy as np
 
 from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.prediction.minjerk import minjerk_progress
-from otpviz.prediction.otp import check_observation
+from otpviz.prediction.otp import body_point, check_observation
 from otpviz.types import Event, Phase, PredictionStep
 
 
@@ -222,8 +222,8 @@ class ExtendedPredictor:
         """The chest this step: the body track's; while that is lost, None (the tracks keep the
         last one and its velocity); before the body track has given one, the annotated initial
         position."""
-        chest = None if body_position is None else np.asarray(body_position, dtype=float)
-        if chest is not None and chest.shape == (3,) and np.isfinite(chest).all():
+        chest = body_point(body_position)
+        if chest is not None:
             self.chest_seen = True
             return chest
         return None if self.chest_seen else self.human

@@ -92,6 +92,13 @@ def _finite_vec3(v, what: str) -> np.ndarray:
     return a
 
 
+def body_point(v) -> np.ndarray | None:
+    """A tracked body position as a 3-vector (m), or None where the body is lost: None, NaN or not
+    a 3-vector."""
+    a = None if v is None else np.asarray(v, dtype=float)
+    return a if a is not None and a.shape == (3,) and np.isfinite(a).all() else None
+
+
 def interaction_space(
     robot_m: np.ndarray, human_m: np.ndarray, margin_m: tuple[float, float, float]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -156,8 +163,8 @@ class OTPPredictor:
         """One hand observation: time ``t`` (s, strictly increasing), position (robot frame, m).
         ``body_position``: the human's chest (m), if tracked; the latest one is used once, at t_0."""
         t, x = check_observation(t, hand_position, self._samples[-1][0] if self._samples else -math.inf)
-        body = None if body_position is None else np.asarray(body_position, dtype=float)
-        if body is not None and body.shape == (3,) and np.isfinite(body).all():
+        body = body_point(body_position)
+        if body is not None:
             self._body = body
         sample = (t, *x.tolist())
         push_window(self._samples, sample, self.config.velocity_window_s)
