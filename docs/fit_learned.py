@@ -394,7 +394,7 @@ def fit(folder: Path) -> tuple[tuple[Mlp, Mlp, Trees], SpreadModel, dict]:
                         f"U(-{TURN_DEG:g}, {TURN_DEG:g}) deg: hand noise {HAND_NOISE_M} m, chest drift {CHEST_DRIFT_M} m "
                         f"(correlation {CHEST_DRIFT_S} s) and noise {CHEST_NOISE_M} m, {LOST_SHARE:.0%} of frames dropped; and each motion "
                         f"rendered from its skeleton (otpviz synth {RENDER_RESOLUTION[0]}x{RENDER_RESOLUTION[1]} at {RENDER_FPS} fps, "
-                        f"noise seeds {', '.join(map(str, RENDER_SEEDS))}) and tracked by the depth pipeline",
+                        f"noise seed{'s' * (len(RENDER_SEEDS) > 1)} {', '.join(map(str, RENDER_SEEDS))}) and tracked by the depth pipeline",
         "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share}, end_ttt_s {LearnedConfig().end_ttt_s}, "
                         f"max_prior_speed_mps {LearnedConfig().max_prior_speed_mps})",
         "features": list(FEATURE_NAMES),

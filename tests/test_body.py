@@ -270,6 +270,28 @@ def test_a_re_anchor_never_takes_the_other_hand_swinging_forwards():
     assert not init._arm_score(body, left_hand, "right", across=False)[0][0]
 
 
+def test_a_re_anchor_never_pulls_a_reaching_hand_down_onto_a_knee():
+    """A walker close to the camera: at the transfer the right hand is out in front at chest
+    height, and the search on the body returns the forward knee, cut by the image's bottom edge,
+    0.55 m lower (motion_normal_162's render). The track stays on the hand; a track hanging at
+    the side (not reaching) may still be moved down to the end of its arm."""
+    from otpviz.tracking.body import BodyEstimate
+
+    chest = np.array([-0.15, 1.12, 1.23])
+    body = BodyEstimate(t=0.0, status=BodyStatus.TRACKED, chest=chest, heading=np.array([0.0, -1.0]),
+                        right_shoulder=chest + [-0.17, 0.0, 0.2], left_shoulder=chest + [0.17, 0.0, 0.2],
+                        mask=np.ones((1, 1), bool), points=np.zeros((1, 1, 3)))
+    init = DepthInitializer(MOUNT)
+    knee = chest + [-0.14, -0.29, -0.56]
+    init.hand_on_body = lambda body, across=True, intr=None: knee
+    frame = type("F", (), {"intrinsics": None})()
+    reaching = chest + [0.05, -0.34, 0.02]
+    assert init._arm_score(body, reaching[None], "right")[0][0]  # a plausible right hand
+    assert init.reanchor(frame, body, MOUNT.to_camera(reaching)) is None
+    elbow_at_side = chest + [-0.2, 0.0, -0.15]  # drifted up a hanging arm
+    np.testing.assert_allclose(MOUNT.to_robot(init.reanchor(frame, body, MOUNT.to_camera(elbow_at_side))), knee, atol=1e-9)
+
+
 def test_a_re_anchor_on_a_standing_body_keeps_a_track_that_is_more_the_end_of_the_arm():
     """The paper's setting: a standing person's hand is searched as an arm sticking out of the
     torso. When that search returns a thigh while the track is on the reaching hand, the track

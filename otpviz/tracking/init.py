@@ -234,7 +234,8 @@ class DepthInitializer(Initializer):
         hand or to the nearest point would swap a drifting track for a wrong one. A person
         standing still (the paper's setting, facing the robot) is searched as such first, then on
         the tracked body. On a tracked body only a hand that is clearly more the end of the arm
-        than ``current`` (camera frame, the tracked hand) counts, by ``better_by_m`` of the score."""
+        than ``current`` (camera frame, the tracked hand) counts, by ``better_by_m`` of the score,
+        and never one well below a hand that reaches out (:func:`_reaching_over`)."""
         found = None
         try:
             if not _usable(body) or body.standing:
@@ -255,6 +256,8 @@ class DepthInitializer(Initializer):
         if current is not None:
             sides = self._sides()
             p = self.mount.to_robot(current)[None]
+            if _reaching_over(body, p[0], found):
+                return None
             now = max(float(np.where(ok, sc, -np.inf)[0]) for ok, sc in (self._arm_score(body, p, s) for s in sides))
             new = max(float(self._arm_score(body, found[None], s)[1][0]) for s in sides)
             if new < now + self.better_by_m:
@@ -513,12 +516,28 @@ BAND_MARGIN_PX = 2.0
 #: +0.1 points; replayed from per-frame figures, 0.4 m won about half as much and 0.6 m cost
 #: four to ten times the visible frames
 STUMP_REACH_M = 0.5
+#: a tracked hand this far in front of the chest (horizontally) reaches out (the body tracker's
+#: ``reach_ahead_m``), and a re-anchor may not move it down by more than REANCHOR_DROP_M. Dev
+#: renders, seed 0: of 1141 re-anchors 538 moved the track nearer the true hand and 199 farther;
+#: the rule stops 13 of the 199 (16 of the 25 in the last 0.3 s before the transfer are drops of
+#: 0.25 m or more) and none of the 538, at 0.2-0.3 m ahead and drops of 0.25-0.35 m alike.
+#: Seed 1, not used to choose it: 11 of 225 and none of 569
+REACHING_AHEAD_M = 0.25
+REANCHOR_DROP_M = 0.25
 
 
 def _left_band_px(intr: Intrinsics, z_m):
     """The width (px) of the no-depth band at the depth image's left for surfaces at camera depth
     ``z_m`` (m, a scalar or an array; nearer than 0.1 m counts as 0.1 m)."""
     return intr.fx * STEREO_BASELINE_M / np.maximum(z_m, 0.1)
+
+
+def _reaching_over(body, hand: np.ndarray, found: np.ndarray) -> bool:
+    """Whether ``hand`` (robot frame), tracked out in front of the body, lies well above what a
+    re-anchor ``found``: mean shift slides off a reaching hand onto its forearm, never half a metre
+    down, while a knee or a thigh cut by the image's bottom edge looks like an arm's end there."""
+    ahead = float((hand - body.chest)[:2] @ body.heading)
+    return ahead > REACHING_AHEAD_M and hand[2] - found[2] > REANCHOR_DROP_M
 
 
 def _shoulder(body, side: str) -> np.ndarray:
