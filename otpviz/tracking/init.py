@@ -519,9 +519,9 @@ STUMP_REACH_M = 0.5
 #: a tracked hand this far in front of the chest (horizontally) reaches out (the body tracker's
 #: ``reach_ahead_m``), and a re-anchor may not move it down by more than REANCHOR_DROP_M. Dev
 #: renders, seed 0: of 1141 re-anchors 538 moved the track nearer the true hand and 199 farther;
-#: the rule stops 13 of the 199 (16 of the 25 in the last 0.3 s before the transfer are drops of
-#: 0.25 m or more) and none of the 538, at 0.2-0.3 m ahead and drops of 0.25-0.35 m alike.
-#: Seed 1, not used to choose it: 11 of 225 and none of 569
+#: replayed on them, the rule stops 13 of the 199 (16 of the 25 in the last 0.3 s before the
+#: transfer are drops of 0.25 m or more) and none of the 538, at 0.2-0.3 m ahead and drops of
+#: 0.25-0.35 m alike. Seed 1, not used to choose it: 11 of 225 and none of 569
 REACHING_AHEAD_M = 0.25
 REANCHOR_DROP_M = 0.25
 
