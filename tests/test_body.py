@@ -275,6 +275,8 @@ def test_a_re_anchor_never_pulls_a_reaching_hand_down_onto_a_knee():
     height, and the search on the body returns the forward knee, cut by the image's bottom edge,
     0.55 m lower (motion_normal_162's render). The track stays on the hand; a track hanging at
     the side (not reaching) may still be moved down to the end of its arm."""
+    from types import SimpleNamespace
+
     from otpviz.tracking.body import BodyEstimate
 
     chest = np.array([-0.15, 1.12, 1.23])
@@ -284,7 +286,7 @@ def test_a_re_anchor_never_pulls_a_reaching_hand_down_onto_a_knee():
     init = DepthInitializer(MOUNT)
     knee = chest + [-0.14, -0.29, -0.56]
     init.hand_on_body = lambda body, across=True, intr=None: knee
-    frame = type("F", (), {"intrinsics": None})()
+    frame = SimpleNamespace(intrinsics=None)  # hand_on_body is stubbed: the frame only passes its intrinsics on
     reaching = chest + [0.05, -0.34, 0.02]
     assert init._arm_score(body, reaching[None], "right")[0][0]  # a plausible right hand
     assert init.reanchor(frame, body, MOUNT.to_camera(reaching)) is None

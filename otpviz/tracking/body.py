@@ -112,6 +112,10 @@ class BodyEstimate:
         """The person's right, a unit horizontal vector (heading x up)."""
         return None if self.heading is None else np.array([self.heading[1], -self.heading[0], 0.0])
 
+    def ahead_m(self, point_m) -> float:
+        """How far a robot-frame point lies in front of the chest, horizontally along the heading (m)."""
+        return float((np.asarray(point_m, float) - self.chest)[:2] @ self.heading)
+
 
 class BodyTracker:
     """``update(frame)`` gives a :class:`BodyEstimate` for every depth frame."""
@@ -253,8 +257,7 @@ class BodyTracker:
 
     def _reaching(self, last: BodyEstimate, hand_m) -> bool:
         """Whether the hand reaches out in front of the body (robot frame, horizontal)."""
-        ahead = float((np.asarray(hand_m, float) - last.chest)[:2] @ last.heading)
-        return ahead > self.config.reach_ahead_m
+        return last.ahead_m(hand_m) > self.config.reach_ahead_m
 
     def _torso_cut(self, mask: np.ndarray, pts: np.ndarray, height: float) -> bool:
         """Whether the torso band's pixels touch the left or right edge of the image."""

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from otpviz.geometry import CameraMount, Intrinsics, column_medians, deproject_pixel, project, ray_table, within
-from otpviz.tracking.body import BodyStatus, grid_blobs
+from otpviz.tracking.body import BodyConfig, BodyStatus, grid_blobs
 from otpviz.tracking.hand import depth_to_meters
 from otpviz.types import HANDS, Frame
 
@@ -516,13 +516,13 @@ BAND_MARGIN_PX = 2.0
 #: +0.1 points; replayed from per-frame figures, 0.4 m won about half as much and 0.6 m cost
 #: four to ten times the visible frames
 STUMP_REACH_M = 0.5
-#: a tracked hand this far in front of the chest (horizontally) reaches out (the body tracker's
-#: ``reach_ahead_m``), and a re-anchor may not move it down by more than REANCHOR_DROP_M. Dev
+#: a tracked hand this far in front of the chest (horizontally) reaches out (as the body tracker
+#: has it by default), and a re-anchor may not move it down by more than REANCHOR_DROP_M. Dev
 #: renders, seed 0: of 1141 re-anchors 538 moved the track nearer the true hand and 199 farther;
 #: replayed on them, the rule stops 13 of the 199 (16 of the 25 in the last 0.3 s before the
 #: transfer are drops of 0.25 m or more) and none of the 538, at 0.2-0.3 m ahead and drops of
 #: 0.25-0.35 m alike. Seed 1, not used to choose it: 11 of 225 and none of 569
-REACHING_AHEAD_M = 0.25
+REACHING_AHEAD_M = BodyConfig.reach_ahead_m
 REANCHOR_DROP_M = 0.25
 
 
@@ -536,8 +536,7 @@ def _reaching_over(body, hand: np.ndarray, found: np.ndarray) -> bool:
     """Whether ``hand`` (robot frame), tracked out in front of the body, lies well above what a
     re-anchor ``found``: mean shift slides off a reaching hand onto its forearm, never half a metre
     down, while a knee or a thigh cut by the image's bottom edge looks like an arm's end there."""
-    ahead = float((hand - body.chest)[:2] @ body.heading)
-    return ahead > REACHING_AHEAD_M and hand[2] - found[2] > REANCHOR_DROP_M
+    return body.ahead_m(hand) > REACHING_AHEAD_M and hand[2] - found[2] > REANCHOR_DROP_M
 
 
 def _shoulder(body, side: str) -> np.ndarray:
