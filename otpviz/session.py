@@ -44,6 +44,7 @@ class SessionFrame:
     chest_truth: np.ndarray | None = None  # robot frame (m)
     reference_otp: np.ndarray | None = None
     reach_pct: float | None = None  # percent of the movement t_0 -> transfer (first config's t_0)
+    time_to_transfer_s: float | None = None  # the sidecar's transfer time less this frame's (s)
 
 
 class Sink(Protocol):
@@ -106,6 +107,7 @@ class Session:
             hand_visible=ann.visible_at(obs.t) if ann else None,
             chest_truth=ann.chest_at(obs.t) if ann else None,
             reference_otp=ann.reference_otp if ann else None,
+            time_to_transfer_s=ann.transfer_time - obs.t if ann else None,
         )
         first = steps[self.configs[0].name]
         if ann is not None and first.t0 is not None and ann.transfer_time > first.t0:

@@ -46,6 +46,8 @@ class PredictionStep:
     at its last value once ENDED. ``dynamic`` is None where the model is undefined (s <= 0).
     ``spread``, from predictors that give one, is the predicted 90 % region around
     ``integrated``: the half-axes (m, robot x, y, z) of an axis-aligned ellipsoid.
+    ``time_to_transfer_s``, from predictors that estimate it, is how long they expect the reach
+    still to take (s; at or below their threshold the reach ends).
     """
 
     t: float
@@ -60,6 +62,7 @@ class PredictionStep:
     speed_mps: float = 0.0
     events: tuple[Event, ...] = field(default_factory=tuple)
     spread: np.ndarray | None = None
+    time_to_transfer_s: float | None = None
 
 
 @dataclass

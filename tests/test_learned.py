@@ -216,13 +216,20 @@ def test_a_walking_reach_ends_when_the_time_to_transfer_runs_out(tmp_path):
     k_end = next(k for k, s in enumerate(now) if s.phase is Phase.ENDED)
     assert k_end == int(np.argmax(near)) and now[k_end].t0 is not None
     np.testing.assert_allclose(now[k_end].integrated, m.hand[k_end])
+    # each step says what the network said, from the first prediction to the end; then nothing
+    k_start = next(k for k, s in enumerate(now) if s.t0 is not None)
+    assert k_start < k_end and all(s.time_to_transfer_s is None for s in now[:k_start])
+    assert [s.time_to_transfer_s for s in now[k_start : k_end + 1]] == pytest.approx([-0.5] * (k_end + 1 - k_start))
+    assert all(s.time_to_transfer_s is None for s in now[k_end + 1 :])
     later, _ = run(_with_time_to_transfer(tmp_path, 1.0))
     assert all(s.phase is not Phase.ENDED for s in later)
+    assert all(s.time_to_transfer_s == pytest.approx(1.0) for s in later if s.t0 is not None)
     fallback, _ = run(_with_time_to_transfer(tmp_path, None), mlp_share=0)
     extended = make_predictor(CONFIGS["extended"], m.robot_position, m.human_position)
     for s, k in zip(fallback, range(len(m.t))):
         e = extended.update(float(m.t[k]), m.hand[k], m.chest[k])
         assert s.phase is e.phase and (s.integrated is None) == (e.integrated is None)
+        assert s.time_to_transfer_s is None and e.time_to_transfer_s is None  # no network, no estimate
         if e.integrated is not None:
             np.testing.assert_allclose(s.integrated, e.integrated, atol=1e-12)
     assert fallback[-1].phase is Phase.ENDED

@@ -65,6 +65,34 @@ def column(chunks, name):
     return np.array(frames)[order], [values[k] for k in order]
 
 
+def series(chunks):
+    """(sensor times in s, values) of a scalar entity, in time order."""
+    import pyarrow as pa
+
+    times, values = [], []
+    for c in chunks:
+        if c.is_static:
+            continue
+        b = c.to_record_batch()
+        times += (np.asarray(b.column("sensor_time").cast(pa.int64())) * 1e-9).tolist()
+        values += [v[0] for v in b.column("Scalars:scalars").to_pylist()]
+    order = np.argsort(times)
+    return np.array(times)[order], np.array(values)[order]
+
+
+def view_names(path) -> list[str]:
+    """The names of the views in an .rrd's blueprint."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    names = []
+    for c in reader.stream(store=reader.blueprints()[0]):
+        b = c.to_record_batch()
+        if "ViewBlueprint:display_name" in b.schema.names:
+            names += [v[0] for v in b.column("ViewBlueprint:display_name").to_pylist() if v]
+    return names
+
+
 def latest_at(frames, values, n):
     """What the viewer shows at each frame 0..n-1 of an entity logged on change: the latest value
     at or before it (None before the first)."""
@@ -510,3 +538,30 @@ def test_learned_draws_its_90_percent_region_around_its_otp(tmp_path, otpviz):
     for k in drawn:
         np.testing.assert_allclose(centers[k][0], integrated[frames[k]][0], atol=1e-6)
         assert all(h > 0 for h in halves[k][0])
+
+
+def test_learned_plots_its_time_to_transfer_beside_the_true_time_left(dev_set, tmp_path, otpviz, export_rrd):
+    """A dev walker rendered and exported with learned: its estimate of the time left to the
+    transfer is plotted from its first prediction to the end of the reach, which comes on the
+    first step near the robot where the estimate has run out; beside it the true time left (the
+    sidecar's transfer time less the frame's). The estimate follows the truth. A session
+    without learned has neither the plot nor its view."""
+    rec, out = tmp_path / "walker.db3", tmp_path / "walker.rrd"
+    assert otpviz("synth", "--motion", dev_set / "motion_normal_0_skeleton.npz", "-o", rec).returncode == 0
+    proc = otpviz("export", rec, "-o", out, "-c", "learned", "-c", "paper")
+    assert proc.returncode == 0, proc.stderr
+    chunks = chunks_by_path(out)
+    t, estimate = series(chunks["/plots/time_to_transfer/learned"])
+    t_ref, left = series(chunks["/plots/time_to_transfer/reference"])
+    transfer_time = json.loads(rec.with_suffix(".json").read_text())["transfer_time"]
+    frames, points = column(chunks["/world/otp/learned/integrated"], "Points3D:positions")
+    predicting = [f for f, p in zip(frames, points) if p]
+    estimated = list(column(chunks["/plots/time_to_transfer/learned"], "Scalars:scalars")[0])
+    assert estimated == list(range(predicting[0], estimated[-1] + 1))  # every frame from the first prediction
+    assert len(estimate) > 5 and (estimate[:-1] > 0).all() and estimate[-1] <= 0  # ended as it ran out
+    assert t_ref[0] == t[0] and t_ref[-1] > t[-1]  # the truth from the first estimate to the recording's end
+    np.testing.assert_allclose(left, transfer_time - t_ref, atol=1e-6)
+    assert np.median(np.abs(estimate - (transfer_time - t))) < 0.15
+    assert "time to the transfer (s)" in view_names(out)
+    assert "time to the transfer (s)" not in view_names(export_rrd)
+    assert not [p for p in chunks_by_path(export_rrd) if p.startswith("/plots/time_to_transfer")]

@@ -185,7 +185,7 @@ class ExtendedPredictor:
         t, hand = check_observation(t, hand_position, self.t_last)
         self.dt, self.t_last = (t - self.t_last if math.isfinite(self.t_last) else 0.0), t
         if self.phase is Phase.ENDED:
-            self.last = replace(self.last, t=t, events=())
+            self.last = replace(self.last, t=t, events=(), time_to_transfer_s=None)  # an ended reach has no time left
             return self.last
         c, v_c, rel, v_rel = self._observe(t, hand, self._chest(body_position))
         speed_rel = float(np.linalg.norm(v_rel))
@@ -208,12 +208,16 @@ class ExtendedPredictor:
         self.last = PredictionStep(
             t=t, phase=self.phase, static=prior, dynamic=dynamic, integrated=integrated, weight=weight,
             t0=self.started, ts=self.t0, tf=self.tf, speed_mps=speed_rel, events=tuple(events),
-            spread=self._spread(walking),
+            spread=self._spread(walking), time_to_transfer_s=self._time_to_transfer(),
         )
         return self.last
 
     def _spread(self, walking: bool) -> np.ndarray | None:
         """The 90 % region's half-axes around this step's prediction (m); extended gives none."""
+        return None
+
+    def _time_to_transfer(self) -> float | None:
+        """This step's estimate of the time left to the transfer (s); extended makes none."""
         return None
 
     # -- steps -------------------------------------------------------------------------------

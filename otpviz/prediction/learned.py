@@ -88,11 +88,12 @@ class Mlp:
 
     def members(self, x: np.ndarray) -> np.ndarray:
         """(K, n_out): each member's output for one input (n_in,)."""
-        a = np.broadcast_to((x - self.mean) / self.scale, (self.layers[0][0].shape[0], len(self.mean)))
+        # a stack of (1, n) rows through matmul: half of einsum's time at these sizes
+        a = ((x - self.mean) / self.scale)[None, None, :]
         for w, b in self.layers[:-1]:
-            a = np.tanh(np.einsum("ki,kio->ko", a, w) + b)
+            a = np.tanh(a @ w + b[:, None, :])
         w, b = self.layers[-1]
-        return np.einsum("ki,kio->ko", a, w) + b
+        return (a @ w)[:, 0, :] + b
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return self.members(x).mean(axis=0)
@@ -302,16 +303,19 @@ class LearnedPredictor(ExtendedPredictor):
         self.spread_inputs: tuple[int, np.ndarray] = (STANDING, np.zeros(3))
         self._ensemble_std: np.ndarray | None = None
         self._x: np.ndarray | None = None  # this step's features, once the walking prior computed them
+        self._ttt: float | None = None  # this step's time-to-transfer estimate (s), while predicting a walker
         self._prior: tuple[float, np.ndarray] | None = None  # (t, the walking prior then)
 
     def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray | None):
         self.features.add(t, hand, chest)
-        self._ensemble_std = None
+        self._ensemble_std = self._ttt = None
         return super()._observe(t, hand, chest)
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         share = self.config.mlp_share
         self._x = self.features.vector(self.robot)
+        if self.time_to_transfer is not None and self.started is not None:  # shown while predicting
+            self._ttt = float(self.time_to_transfer(self._x)[0])
         members = self.mlp.members(self._x)
         self._ensemble_std = share * members.std(axis=0)
         learnt = members.mean(axis=0)  # OTP - hand
@@ -326,11 +330,15 @@ class LearnedPredictor(ExtendedPredictor):
 
     def _walking_end(self, hand: np.ndarray, prediction: np.ndarray) -> bool:
         """The transfer is now: near the robot (as extended's test), the estimated time to it has
-        run down to ``end_ttt_s``. Called right after the walking prior (its features)."""
+        run down to ``end_ttt_s``. Called right after the walking prior (its estimate)."""
         if self.time_to_transfer is None:
             return super()._walking_end(hand, prediction)
-        near = float(np.linalg.norm(self.robot[:2] - hand[:2])) <= self.config.end_near_robot_m
-        return near and float(self.time_to_transfer(self._x)[0]) <= self.config.end_ttt_s
+        if float(np.linalg.norm(self.robot[:2] - hand[:2])) > self.config.end_near_robot_m:
+            return False
+        return self._ttt <= self.config.end_ttt_s
+
+    def _time_to_transfer(self) -> float | None:
+        return self._ttt
 
     def _spread(self, walking: bool) -> np.ndarray | None:
         std = np.zeros(3) if self._ensemble_std is None else self._ensemble_std

@@ -21,6 +21,7 @@ import rerun as rr
 
 from otpviz import __version__
 from otpviz.geometry import CameraMount
+from otpviz.prediction.learned import LearnedConfig
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import build_session, run
 from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
@@ -57,6 +58,11 @@ def optional_annotation(recording: Path) -> Annotation | None:
 
 def new_recording(name: str) -> rr.RecordingStream:
     return rr.RecordingStream("otpviz", recording_id=f"otpviz-{name}-{int(time.time())}")
+
+
+def blueprint_for(configs: list[PredictorConfig]):
+    """The default layout for these configurations (``learned`` estimates the time to the transfer)."""
+    return default_blueprint([c.name for c in configs], time_to_transfer=any(isinstance(c, LearnedConfig) for c in configs))
 
 
 def process_recording(
@@ -114,7 +120,7 @@ def export(
             report[0](n)
 
     try:
-        with saved_rrd(rec, out, default_blueprint([c.name for c in configs])):
+        with saved_rrd(rec, out, blueprint_for(configs)):
             process_recording(recording, rec, configs, on_progress=on_frame,
                               on_start=None if progress is None else lambda: report.append(progress()),
                               window_s=window_s, every=every)
@@ -197,7 +203,7 @@ def view(run_into: Callable[[rr.RecordingStream], int], configs: list[PredictorC
     frames done, and then KeyboardInterrupt goes on up. The viewer process is stopped on every
     exit path but one: a native viewer window stays open once its run is complete."""
     rec = new_recording(name)
-    blueprint = default_blueprint([c.name for c in configs])
+    blueprint = blueprint_for(configs)
     if save is not None:
         try:
             with saved_rrd(rec, save, blueprint):

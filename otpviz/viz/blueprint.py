@@ -6,9 +6,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 
-def default_blueprint(configs: list[str]) -> rrb.Blueprint:
+def default_blueprint(configs: list[str], time_to_transfer: bool = False) -> rrb.Blueprint:
     """3D scene (depth cloud, hand, body, OTPs, boxes); the phases of each predictor, the tracker
-    and the body as state timelines; depth and color; error, weight, speed and delay plots; the
+    and the body as state timelines; depth and color; error, weight, speed and delay plots (and the
+    estimated time to the transfer, where a configuration makes one: ``time_to_transfer``); the
     event log. The time panel starts paused on the ``frame`` timeline."""
     parts = [rr.escape_entity_path_part(c) for c in configs]  # fix+lin+tf is not a plain path part
     # the 3D view shows the first configuration's OTPs and boxes; the others are a click away
@@ -21,6 +22,8 @@ def default_blueprint(configs: list[str]) -> rrb.Blueprint:
             kind=rrb.Eye3DKind.Orbital, position=(0.9, -0.2, 1.5), look_target=(0.0, 0.6, 1.0), eye_up=(0.0, 0.0, 1.0)
         ),
     )
+    timing = [rrb.TimeSeriesView(name="time to the transfer (s)", origin="plots/time_to_transfer",
+                                 plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop))] if time_to_transfer else []
     error_views = [
         rrb.TimeSeriesView(name=f"|error| {c} (m)", origin=f"plots/error/{p}") for c, p in zip(configs, parts)
     ]
@@ -42,6 +45,8 @@ def default_blueprint(configs: list[str]) -> rrb.Blueprint:
                     rrb.TimeSeriesView(name="weight W", origin="plots/weight"),
                     rrb.TimeSeriesView(name="hand speed (m/s)", origin="plots/speed"),
                     rrb.TimeSeriesView(name="tracking delay (ms)", origin="plots/delay_ms"),
+                    *timing,
+                    column_shares=[1, 1, 1, 2][: 3 + len(timing)],
                 ),
                 row_shares=[2, 2, 1],
             ),

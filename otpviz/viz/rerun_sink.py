@@ -95,6 +95,7 @@ class RerunSink:
         self._body_status = None
         self._states: dict[str, str] = {}  # the latest state of each lane under states/
         self._spread_shown: set[str] = set()  # the configurations whose predictor gives a spread
+        self._timing_shown: set[str] = set()  # those whose predictor estimates the time to the transfer
         self._box_states: dict[tuple[str, str], str] = {}  # (configuration, box) -> the state last logged
         self._on_reach = False  # whether the frames are on the reach timeline
         self._encoder = ImageEncoder(rec)
@@ -156,6 +157,7 @@ class RerunSink:
         self._log_hand(sf)
         for name in self.configs:
             self._log_config(sf, name)
+        self._log_timing(sf)
         self._log_events(sf)
         self._log_states(sf)
 
@@ -307,6 +309,25 @@ class RerunSink:
                     colors=BOX_COLORS[state], labels=f"{label} box ({name}): {'inside' if inside else 'outside'}"))
         if step.integrated is not None:
             rec.log(f"plots/error/{part}", rr.Scalars(np.abs(step.integrated - ref)))
+
+    def _log_timing(self, sf: SessionFrame) -> None:
+        """Each estimate of the time left to the transfer, and from the first one on the true time
+        left (the sidecar's): where the estimate reaches 0 s a learnt reach ends, so an early or a
+        late end shows as the two lines crossing zero apart."""
+        rec = self.rec
+        for name, step in sf.steps.items():
+            if step.time_to_transfer_s is None:
+                continue
+            part = self._part[name]
+            if name not in self._timing_shown:
+                self._timing_shown.add(name)
+                rec.log(f"plots/time_to_transfer/{part}", rr.SeriesLines(names=f"estimate ({name}) (s)"), static=True)
+                if len(self._timing_shown) == 1 and sf.time_to_transfer_s is not None:
+                    rec.log("plots/time_to_transfer/reference", rr.SeriesLines(
+                        colors=GREY, names="true time left (sidecar) (s)"), static=True)
+            rec.log(f"plots/time_to_transfer/{part}", rr.Scalars(step.time_to_transfer_s))
+        if self._timing_shown and sf.time_to_transfer_s is not None:
+            rec.log("plots/time_to_transfer/reference", rr.Scalars(sf.time_to_transfer_s))
 
     def _log_limits(self) -> None:
         """The box limits as constant lines from the first frame to the last, in one column each."""
