@@ -61,6 +61,23 @@ def test_score_motion_closed_form():
     assert s.lead[0.5] == {0.10: True, 0.15: True} and s.lead[0.2] == {0.10: True, 0.15: True}
     late = score_motion("m", "c", trace, ref, transfer_time=0.9)
     assert late.lead[0.5] == {0.10: False, 0.15: False}  # at 0.4 the error is 0.3
+    assert s.end_lag_s == pytest.approx(0.8 - 1.2) and late.end_lag_s == pytest.approx(0.8 - 0.9)
+
+
+def test_end_timing_counts_ends_on_time_early_late_and_never():
+    """Ends 0.1 s (3 frames) late, 0.3 s early and 0.2 s late, and one that never comes: a
+    quarter each, and the median of the three ends' lags."""
+    t = np.arange(30) / 30
+    pts = np.zeros((30, 3))
+    scores = [score_motion("m", "c", Trace.from_steps(_steps(t, pts, t0_index=2, end_index=end)), np.zeros(3), tt)
+              for end, tt in ((18, 0.5), (9, 0.6), (21, 0.5))]
+    never = Trace.from_steps(_steps(t, pts, t0_index=2, end_index=99))
+    assert not never.ended and never.end == 29  # scored at its last frame
+    scores.append(score_motion("m", "c", never, np.zeros(3), 0.5))
+    assert [s.end_lag_s for s in scores[:3]] == pytest.approx([0.1, -0.3, 0.2]) and scores[3].end_lag_s is None
+    timing = summarize(scores)["end_timing"]
+    assert {k: timing[k] for k in ("on_time", "early", "late", "never")} == {"on_time": 0.25, "early": 0.25, "late": 0.25, "never": 0.25}
+    assert timing["lag_median_s"] == pytest.approx(0.1)
 
 
 def test_no_prediction_counts_as_miss_and_never_converged():
@@ -72,6 +89,7 @@ def test_no_prediction_counts_as_miss_and_never_converged():
     assert summary["converged_10cm"] == 0.0 and summary["convergence_10cm_median"] == 1.0
     assert summary["end_error_median"] == {"x": None, "y": None, "z": None}
     assert summary["lead"]["0.5"]["in_15cm"] == 0.0
+    assert summary["end_timing"]["never"] == 1.0 and summary["end_timing"]["lag_median_s"] is None
 
 
 def test_motion_files_round_trip(tmp_path):
@@ -117,9 +135,11 @@ def test_eval_on_dev_motions_shape_range_determinism(dev_set):
     for summary in j1["configs"].values():
         assert set(summary) == {
             "coarse_box", "end_10cm", "end_15cm", "converged_10cm", "convergence_10cm_median",
-            "converged_15cm", "convergence_15cm_median", "end_error_median", "lead", "spread_coverage_90",
+            "converged_15cm", "convergence_15cm_median", "end_error_median", "lead", "spread_coverage_90", "end_timing",
         }
         assert set(summary["coarse_box"]) == {"x", "y", "z", "all"}
+        timing = summary["end_timing"]
+        assert sum(timing[k] for k in ("on_time", "early", "late", "never")) == pytest.approx(1.0)
         assert set(summary["lead"]) == {"0.2", "0.5"}
         fractions = [*summary["coarse_box"].values(), summary["end_10cm"], summary["end_15cm"],
                      summary["converged_10cm"], summary["convergence_10cm_median"],

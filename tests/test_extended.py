@@ -101,7 +101,8 @@ def test_at_least_as_good_as_the_paper_in_the_papers_setting(cfg):
 
     ext, paper = flat(result[cfg]), flat(result["paper"])
     for key, value in ext.items():
-        if value is None or paper[key] is None:
+        # of the end's timing, only ends on time are better higher (the rest are early, late, never)
+        if value is None or paper[key] is None or (key.startswith("end_timing.") and key != "end_timing.on_time"):
             continue
         if "median" in key:  # errors and convergence fractions: lower is better
             assert value <= paper[key] + 2e-3, key

@@ -405,6 +405,11 @@ def test_eval_dashboard(tmp_path, otpviz):
             error = np.abs(np.subtract(end[0], refs[k][0]))
             np.testing.assert_allclose(error, ends[(_first(names[k]), cfg)], atol=1e-4)
     assert "end error" in str([c.to_record_batch().column("TextDocument:text").to_pylist() for c in chunks["/motion/figures"]])
+    # the table says when each prediction ended against the transfer, as the JSON does
+    lags = {m["name"]: m["end_lag_s"] for m in data["motions"] if m["config"] == "extended"}
+    for k, lag in by_motion("/motions/extended", "end_lag_s").items():
+        expected = lags[_first(names[k])]
+        assert (np.isnan(lag[0]) and expected is None) or lag[0] == pytest.approx(expected, abs=1e-4)
     proc = otpviz("eval", motions, "--rrd", tmp_path / "d.txt")
     assert proc.returncode == 2 and "--rrd" in proc.stderr
     # on recordings, the tracking figures come along

@@ -20,6 +20,8 @@ LEAD_TIMES_S = (0.2, 0.5)
 MOVEMENT_PCT = np.arange(0, 101, 5)
 LEAD_CURVE_S = np.round(np.arange(0.0, 1.001, 0.1), 3)
 _EPS_S = 1e-6  # timestamps in the data are rounded to 0.1 ms
+#: an end within this of the transfer (s) is on time: a hand at the dev set's 1.4 m/s moves 14 cm in it
+END_ON_TIME_S = 0.1
 
 
 @dataclass
@@ -33,6 +35,7 @@ class Trace:
     end: int | None  # index of the last step before the prediction ended (or the last frame)
     #: (N, 3) m, the 90 % region's half-axes (PredictionStep.spread); None from predictors without
     spread: np.ndarray | None = None
+    ended: bool = False  # whether the prediction ended (at ``end``) before the motion did
 
     @classmethod
     def from_steps(cls, steps: list[PredictionStep]) -> Trace:
@@ -53,9 +56,10 @@ class Trace:
                 first, t0 = k, s.t0
             if end is None and s.phase is Phase.ENDED:
                 end = k
+        ended = end is not None
         if first is not None and end is None:
             end = len(steps) - 1
-        return cls(t=t, integrated=integrated, t0=t0, first=first, end=end, spread=spread)
+        return cls(t=t, integrated=integrated, t0=t0, first=first, end=end, spread=spread, ended=ended)
 
     def spread_hits(self, reference_otp: np.ndarray) -> tuple[int, int]:
         """(frames whose 90 % region holds the reference, frames with a region), from the first
@@ -92,6 +96,8 @@ class MotionScore:
     reference_otp: np.ndarray | None = None
     #: (frames whose predicted 90 % region held the reference, frames with a region)
     spread_hits: tuple[int, int] = (0, 0)
+    #: when the prediction ended less the transfer time (s; negative: early), None if it never did
+    end_lag_s: float | None = None
 
     @property
     def in_coarse_axes(self) -> np.ndarray:
@@ -167,6 +173,7 @@ def score_motion(
         lead_hits=lead_hits,
         trace=trace, hand=hand, reference_otp=np.asarray(reference_otp, float),
         spread_hits=trace.spread_hits(np.asarray(reference_otp, float)),
+        end_lag_s=float(trace.t[trace.end]) - transfer_time if trace.ended else None,
     )
 
 
@@ -202,6 +209,15 @@ def summarize(scores: list[MotionScore]) -> dict:
         f"{L:g}": {f"in_{round(b * 100)}cm": _frac(s.lead[L][b] for s in scores) for b in FINE_BOXES_M}
         for L in LEAD_TIMES_S
     }
+    lags = [s.end_lag_s for s in scores]
+    ended = [lag for lag in lags if lag is not None]
+    out["end_timing"] = {
+        "on_time": _frac(lag is not None and abs(lag) <= END_ON_TIME_S + _EPS_S for lag in lags),
+        "early": _frac(lag is not None and lag < -END_ON_TIME_S - _EPS_S for lag in lags),
+        "late": _frac(lag is not None and lag > END_ON_TIME_S + _EPS_S for lag in lags),
+        "never": _frac(lag is None for lag in lags),
+        "lag_median_s": float(np.median(ended)) if ended else None,
+    }
     inside, frames = (sum(s.spread_hits[i] for s in scores) for i in (0, 1))
     # of all frames of all motions: how often the predicted 90 % region held the reference
     out["spread_coverage_90"] = inside / frames if frames else None
@@ -221,6 +237,7 @@ def motion_record(score: MotionScore) -> dict:
         "name": score.name,
         "config": score.config,
         "t0": None if score.t0 is None else round(score.t0, 4),
+        "end_lag_s": None if score.end_lag_s is None else round(score.end_lag_s, 4),
         "end_error": vec(score.end_error),
         "in_coarse": score.in_coarse,
         "convergence_10cm": frac(score.convergence[0.10]),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 
-from otpviz.evaluation.metrics import summarize
+from otpviz.evaluation.metrics import END_ON_TIME_S, summarize
 from otpviz.evaluation.runner import EvalResult
 
 
@@ -40,6 +40,14 @@ def format_table(result: EvalResult) -> str:
         f"{result.n_motions} motion{'' if result.n_motions == 1 else 's'} ({result.n_skipped} skipped as invalid). Figures: % of motions; "
         "convergence median: % of the movement (never = 100)."
     )
+    lines.append(f"when the prediction ended (% of motions: within {END_ON_TIME_S:g} s of the transfer, earlier, later, never; "
+                 "the median of end - transfer)")
+    lines.append(f"  {'config':{width}}  on time  early  late  never  median")
+    for name, s in summary.items():
+        et = s["end_timing"]
+        lag = "-" if et["lag_median_s"] is None else f"{et['lag_median_s']:+.2f} s"
+        lines.append(f"  {name:{width}}  {_pct(et['on_time']):>7}  {_pct(et['early']):>5}  {_pct(et['late']):>4}"
+                     f"  {_pct(et['never']):>5}  {lag:>6}")
     for name, s in summary.items():
         if s["spread_coverage_90"] is not None:
             lines.append(f"{name}: its predicted 90 % region held the reference OTP in {100 * s['spread_coverage_90']:.1f} % of frames")
@@ -119,7 +127,7 @@ def _truth_replay_lines(result: EvalResult) -> list[str]:
 
 
 CSV_FIELDS = [
-    "name", "config", "t0", "end_time", "end_error_x", "end_error_y", "end_error_z",
+    "name", "config", "t0", "end_time", "end_lag_s", "end_error_x", "end_error_y", "end_error_z",
     "max_error_x", "max_error_y", "max_error_z", "in_coarse", "end_10cm", "end_15cm",
     "convergence_10cm", "convergence_15cm",
     "lead_0.2_in_10cm", "lead_0.2_in_15cm", "lead_0.5_in_10cm", "lead_0.5_in_15cm",
@@ -138,7 +146,7 @@ def format_csv(result: EvalResult) -> str:
     for name in result.configs:
         for s in result.scores[name]:
             row = {
-                "name": s.name, "config": s.config, "t0": num(s.t0), "end_time": num(s.end_time),
+                "name": s.name, "config": s.config, "t0": num(s.t0), "end_time": num(s.end_time), "end_lag_s": num(s.end_lag_s),
                 "in_coarse": int(s.in_coarse), "end_10cm": int(s.end_inside(0.10)),
                 "end_15cm": int(s.end_inside(0.15)),
                 "convergence_10cm": num(s.convergence[0.10]), "convergence_15cm": num(s.convergence[0.15]),

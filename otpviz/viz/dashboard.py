@@ -84,7 +84,8 @@ def _table(rec, part: str, scores) -> None:
         rec.set_time("motion", sequence=k)
         end = [np.nan] * 3 if s.end_error is None else [float(v) for v in s.end_error]
         rec.log(f"motions/{part}", rr.AnyValues(
-            name=s.name, end_error_x_m=end[0], end_error_y_m=end[1], end_error_z_m=end[2], in_coarse=s.in_coarse,
+            name=s.name, end_lag_s=np.nan if s.end_lag_s is None else s.end_lag_s,
+            end_error_x_m=end[0], end_error_y_m=end[1], end_error_z_m=end[2], in_coarse=s.in_coarse,
             end_10cm=s.end_inside(0.10), end_15cm=s.end_inside(0.15),
             convergence_15cm=np.nan if s.convergence[0.15] is None else s.convergence[0.15],
             lead_0_2_in_15cm=s.lead[0.2][0.15], lead_0_5_in_15cm=s.lead[0.5][0.15]))
@@ -106,8 +107,9 @@ def _browse(rec, parts: dict[str, str], result: EvalResult) -> None:
             for label, half in BOXES:
                 rec.log(f"motion/box/{label}", rr.Boxes3D(centers=[s.reference_otp], half_sizes=[half],
                                                           radii=0.003 if label == "coarse" else 0.005, colors=(150, 150, 150)))
-        lines = [f"**{s.name}** (motion {k})", "", "| configuration | end error x / y / z (cm) | end in 10 / 15 cm | 0.2 s before in 15 cm |",
-                 "|---|---|---|---|"]
+        lines = [f"**{s.name}** (motion {k})", "",
+                 "| configuration | end - transfer (s) | end error x / y / z (cm) | end in 10 / 15 cm | 0.2 s before in 15 cm |",
+                 "|---|---|---|---|---|"]
         for j, (name, part) in enumerate(parts.items()):
             m = result.scores[name][k]
             color = CONFIG_COLORS[j % len(CONFIG_COLORS)]
@@ -120,7 +122,8 @@ def _browse(rec, parts: dict[str, str], result: EvalResult) -> None:
             runs = [(name, m)] + [(f"{name}, {inputs}", per[name][k]) for inputs, per in result.truth_replays.items()]
             for label, score in runs:
                 err = "-" if score.end_error is None else " / ".join(f"{100 * e:.1f}" for e in score.end_error)
-                lines.append(f"| {label} | {err} | {_yes(score.end_inside(0.10))} / {_yes(score.end_inside(0.15))} "
+                lag = "never" if score.end_lag_s is None else f"{score.end_lag_s:+.2f}"
+                lines.append(f"| {label} | {lag} | {err} | {_yes(score.end_inside(0.10))} / {_yes(score.end_inside(0.15))} "
                              f"| {_yes(score.lead[0.2][0.15])} |")
         rec.log("motion/figures", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
 
