@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -134,18 +134,24 @@ class Trees:
     threshold: np.ndarray
     leaf: np.ndarray
 
-    def __post_init__(self) -> None:
-        # level by level, flat: tree t's node p of level d at t * 2^d + p, so that all trees
-        # step down a level in one gather (about 15 us for 200 trees of depth 6)
-        levels = [(np.ascontiguousarray(self.feature[:, 2**d - 1 : 2 ** (d + 1) - 1]).ravel(),
-                   np.ascontiguousarray(self.threshold[:, 2**d - 1 : 2 ** (d + 1) - 1]).ravel()) for d in range(self.depth)]
-        object.__setattr__(self, "_levels", levels)
-        object.__setattr__(self, "_leaf_flat", self.leaf.reshape(-1, self.leaf.shape[2]))
-        object.__setattr__(self, "_rows", np.arange(len(self.feature)))
-
     @property
     def depth(self) -> int:
         return int(self.leaf.shape[1]).bit_length() - 1
+
+    @cached_property
+    def _levels(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        # level by level, flat: tree t's node p of level d at t * 2^d + p, so that all trees
+        # step down a level in one gather (about 15 us for 200 trees of depth 6)
+        return [(np.ascontiguousarray(self.feature[:, 2**d - 1 : 2 ** (d + 1) - 1]).ravel(),
+                 np.ascontiguousarray(self.threshold[:, 2**d - 1 : 2 ** (d + 1) - 1]).ravel()) for d in range(self.depth)]
+
+    @cached_property
+    def _leaf_flat(self) -> np.ndarray:
+        return self.leaf.reshape(-1, self.leaf.shape[2])
+
+    @cached_property
+    def _rows(self) -> np.ndarray:
+        return np.arange(len(self.feature))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """(n_out,): the prediction for one input (n_in,)."""
