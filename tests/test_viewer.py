@@ -52,32 +52,21 @@ def rows(chunks):
     return sum(c.num_rows for c in chunks if not c.is_static)
 
 
-def column(chunks, name):
-    values, frames = [], []
+def column(chunks, name, index="frame"):
+    """(the index, the values) of component ``name`` in time order; ``sensor_time`` in s."""
+    import pyarrow as pa
+
+    values, times = [], []
     for c in chunks:
         if c.is_static:
             continue
         b = c.to_record_batch()
         if name in b.schema.names:
-            frames += b.column("frame").to_pylist()
+            at = b.column(index)
+            times += (np.asarray(at.cast(pa.int64())) * 1e-9).tolist() if pa.types.is_duration(at.type) else at.to_pylist()
             values += b.column(name).to_pylist()
-    order = np.argsort(frames)
-    return np.array(frames)[order], [values[k] for k in order]
-
-
-def series(chunks):
-    """(sensor times in s, values) of a scalar entity, in time order."""
-    import pyarrow as pa
-
-    times, values = [], []
-    for c in chunks:
-        if c.is_static:
-            continue
-        b = c.to_record_batch()
-        times += (np.asarray(b.column("sensor_time").cast(pa.int64())) * 1e-9).tolist()
-        values += [v[0] for v in b.column("Scalars:scalars").to_pylist()]
     order = np.argsort(times)
-    return np.array(times)[order], np.array(values)[order]
+    return np.array(times)[order], [values[k] for k in order]
 
 
 def view_names(path) -> list[str]:
@@ -556,8 +545,9 @@ def test_learned_plots_its_time_to_transfer_beside_the_true_time_left(dev_set, t
     proc = otpviz("export", rec, "-o", out, "-c", "learned", "-c", "paper")
     assert proc.returncode == 0, proc.stderr
     chunks = chunks_by_path(out)
-    t, estimate = series(chunks["/plots/time_to_transfer/learned"])
-    t_ref, left = series(chunks["/plots/time_to_transfer/reference"])
+    t, estimate = column(chunks["/plots/time_to_transfer/learned"], "Scalars:scalars", index="sensor_time")
+    t_ref, left = column(chunks["/plots/time_to_transfer/reference"], "Scalars:scalars", index="sensor_time")
+    estimate, left = (np.array([v[0] for v in vs]) for vs in (estimate, left))
     transfer_time = json.loads(rec.with_suffix(".json").read_text())["transfer_time"]
     frames, points = column(chunks["/world/otp/learned/integrated"], "Points3D:positions")
     predicting = [f for f, p in zip(frames, points) if p]
