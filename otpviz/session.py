@@ -53,8 +53,8 @@ class Sink(Protocol):
 
 
 class Session:
-    """Per frame: the body tracker, then the hand tracker (fed the body), then every predictor
-    (fed the hand and the body's chest)."""
+    """Per frame: the body tracker, then the hand tracker (fed the body), then every predictor:
+    fed the hand and the body's chest, or told of a frame without a hand (``coast``)."""
 
     def __init__(self, tracker: HandTracker, configs: list[PredictorConfig], annotation: Annotation | None,
                  body: BodyTracker | None = None) -> None:
@@ -90,12 +90,12 @@ class Session:
 
     def _step(self, obs: HandObservation) -> SessionFrame:
         self._hand = obs.position_robot if obs.status is not TrackStatus.LOST else None
-        if obs.status is not TrackStatus.LOST and obs.position_robot is not None:
-            for name, pred in self.predictors.items():
-                try:
-                    self._last[name] = pred.update(obs.t, obs.position_robot, obs.body_robot)
-                except ValueError as exc:  # a repeated timestamp after a re-init, say
-                    log.debug("%s: %s", name, exc)
+        seen = self._hand is not None
+        for name, pred in self.predictors.items():
+            try:
+                self._last[name] = pred.update(obs.t, self._hand, obs.body_robot) if seen else pred.coast(obs.t)
+            except ValueError as exc:  # a repeated timestamp after a re-init, say
+                log.debug("%s: %s", name, exc)
         steps = {name: self._last.get(name, PredictionStep(t=obs.t, phase=Phase.IDLE)) for name in self.predictors}
         ann = self.annotation
         sf = SessionFrame(

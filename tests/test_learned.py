@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from otpviz.types import Phase
+from otpviz.types import Event, Phase
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
 from otpviz.prediction.learned import (
     WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, Trees, load_mlp, load_spread, load_time_to_transfer,
@@ -233,6 +233,63 @@ def test_a_walking_reach_ends_when_the_time_to_transfer_runs_out(tmp_path):
         if e.integrated is not None:
             np.testing.assert_allclose(s.integrated, e.integrated, atol=1e-12)
     assert fallback[-1].phase is Phase.ENDED
+
+
+def test_a_hand_lost_near_the_robot_ends_the_reach_when_its_time_runs_out(tmp_path):
+    """Frames without a hand (``coast``) hold the last prediction and count its time to the
+    transfer down: with a network that says 0.3 s, a hand lost within end_near_robot_m of the
+    robot ends the reach 0.3 s after it was last seen, at the last prediction; one lost farther
+    out never ends it. Updates after the end stay ended."""
+    from test_extended import walking_take
+
+    m = walking_take()
+    cfg = resolve_configs([f"learned:weights_file={_with_time_to_transfer(tmp_path, 0.3)}"])[0]
+    near = np.hypot(m.hand[:, 0] - m.robot_position[0], m.hand[:, 1] - m.robot_position[1]) <= cfg.end_near_robot_m
+
+    def until(k_last):
+        pred = make_predictor(cfg, m.robot_position, m.human_position)
+        steps = [pred.update(float(m.t[k]), m.hand[k], m.chest[k]) for k in range(k_last + 1)]
+        return pred, steps[-1]
+
+    k_near = int(np.argmax(near))
+    pred, last = until(k_near)
+    assert last.t0 is not None and last.phase is not Phase.ENDED and last.time_to_transfer_s == pytest.approx(0.3)
+    t_seen = float(m.t[k_near])
+    for dt in (0.1, 0.2, 0.29):
+        held = pred.coast(t_seen + dt)
+        assert held.phase is last.phase and held.t == t_seen + dt and held.events == ()
+        assert held.time_to_transfer_s == pytest.approx(0.3 - dt)
+        np.testing.assert_array_equal(held.integrated, last.integrated)
+    end = pred.coast(t_seen + 0.31)
+    assert end.phase is Phase.ENDED and end.events == (Event.END_TIME,)
+    np.testing.assert_array_equal(end.integrated, last.integrated)
+    after = [pred.coast(t_seen + 0.35), pred.update(t_seen + 0.4, m.hand[-1], m.chest[-1])]
+    assert all(s.phase is Phase.ENDED and s.events == () and s.time_to_transfer_s is None for s in after)
+    np.testing.assert_array_equal(after[-1].integrated, last.integrated)
+
+    k_far = next(k for k in range(len(m.t)) if until(k)[1].t0 is not None)
+    assert not near[k_far]
+    pred, last = until(k_far)
+    far = pred.coast(float(m.t[k_far]) + 2.0)
+    assert far.phase is last.phase and far.time_to_transfer_s == pytest.approx(0.3 - 2.0)
+
+
+@pytest.mark.parametrize("name", ["fix+lin+tf", "extended"])
+def test_the_models_that_need_the_hand_hold_their_prediction_without_it(name):
+    """paper's and extended's coast: the last step, stamped with the frame's time, no events;
+    before any prediction, idle."""
+    from test_extended import walking_take
+
+    m = walking_take()
+    pred = make_predictor(CONFIGS[name], m.robot_position, m.human_position)
+    assert pred.coast(0.0).phase is Phase.IDLE
+    steps = [pred.update(float(t), m.hand[k], m.chest[k]) for k, t in enumerate(m.t[:45])]
+    k = next(k for k, s in enumerate(steps) if s.integrated is not None)
+    assert steps[-1].integrated is not None and k < 44
+    for dt in (0.1, 5.0):
+        held = pred.coast(float(m.t[44]) + dt)
+        assert held.phase is steps[-1].phase and held.t == float(m.t[44]) + dt and held.events == ()
+        np.testing.assert_array_equal(held.integrated, steps[-1].integrated)
 
 
 def _two_trees() -> Trees:

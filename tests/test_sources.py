@@ -400,13 +400,17 @@ def test_truth_replays_reproduce_the_session_then_swap_in_the_truth(dev_set, tmp
         run(source, build_session(configs, ann), [sink])
     session = sink.scores(out.stem, ann.reference_otp, ann.transfer_time)
     replayed = sink.replay(ann, configs, "tracked", "tracked", "tracked")
-    for c in session:  # the spread's hits differ: the session also counts the held steps of lost frames
+    for c in session:  # the lost frames coasted through in both
         a, b = session[c], replayed[c]
-        assert (a.end_time, a.lead, a.convergence) == (b.end_time, b.lead, b.convergence), c
+        assert (a.end_time, a.end_lag_s, a.lead, a.convergence, a.spread_hits) == (
+            b.end_time, b.end_lag_s, b.lead, b.convergence, b.spread_hits), c
         np.testing.assert_array_equal(a.end_error, b.end_error)
         np.testing.assert_array_equal(a.max_error, b.max_error)
     tracked = np.isfinite(np.array(sink.hand)).all(axis=1)
-    assert 0 < (~tracked).sum() and tracked.sum() == len(replayed["extended"].trace.t)
+    trace = replayed["extended"].trace
+    assert 0 < (~tracked).sum() and len(trace.t) == sink.frames
+    held = [k for k in np.flatnonzero(~tracked) if trace.first is not None and trace.first < k]
+    assert held and all(np.array_equal(trace.integrated[k], trace.integrated[k - 1]) for k in held)
     true_hand = sink.replay(ann, configs, *TRUTH_REPLAYS["true hand"])["extended"]
     k = int(np.flatnonzero(np.isclose(sink.times, true_hand.end_time))[0])
     np.testing.assert_allclose(true_hand.end_error, np.abs(np.array(sink.hand_truth[k]) - ann.reference_otp))

@@ -557,6 +557,9 @@ def test_learned_plots_its_time_to_transfer_beside_the_true_time_left(dev_set, t
     assert t_ref[0] == t[0] and t_ref[-1] > t[-1]  # the truth from the first estimate to the recording's end
     np.testing.assert_allclose(left, transfer_time - t_ref, atol=1e-6)
     assert np.median(np.abs(estimate - (transfer_time - t))) < 0.15
+    ended = [e[0] for e in column(chunks["/events"], "TextLog:text")[1] if "[learned]: end of prediction" in e[0]]
+    assert ended == [f"frame {estimated[-1]} [learned]: end of prediction: the estimated time to the transfer ran out "
+                     f"({estimate[-1]:+.2f} s)"]
     assert "time to the transfer (s)" in view_names(out)
     assert "time to the transfer (s)" not in view_names(export_rrd)
     assert not [p for p in chunks_by_path(export_rrd) if p.startswith("/plots/time_to_transfer")]

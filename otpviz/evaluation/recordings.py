@@ -99,18 +99,19 @@ class EvalSink:
 
     def replay(self, ann: Annotation, configs: list, hand: str, chest: str, frames: str) -> dict[str, MotionScore] | None:
         """Every configuration's score with its predictor fed, at the frames the hand was tracked
-        (``frames="tracked"``) or at every frame, the tracked or the true hand and chest (see
-        TRUTH_REPLAYS); None where the truth asked for is missing at a frame."""
+        (``frames="tracked"``, coasting through the others) or at every frame, the tracked or the
+        true hand and chest (see TRUTH_REPLAYS); None where the truth asked for is missing at a
+        frame."""
         hands = {"tracked": np.array(self.hand), "truth": np.array(self.hand_truth)}
         chests = {"tracked": np.array(self.chest), "truth": np.array(self.chest_truth)}
         t, h, c = np.array(self.times), hands[hand].reshape(-1, 3), chests[chest].reshape(-1, 3)
-        tracked = np.isfinite(hands["tracked"].reshape(-1, 3)).all(axis=1)
-        keep = tracked if frames == "tracked" else np.ones(len(t), bool)
+        fed = np.isfinite(hands["tracked"].reshape(-1, 3)).all(axis=1) if frames == "tracked" else np.ones(len(t), bool)
         truth = [a for name, a in ((hand, h), (chest, c)) if name == "truth"]
         if not len(t) or any(not np.isfinite(a).all() for a in truth):
             return None
+        h = np.where(fed[:, None], h, np.nan)  # the frames not fed are coasted through, as in the session
         # as the session does: a repeated time (after a re-init) is not an observation
-        keep &= np.concatenate([[True], np.diff(t) > 0])
+        keep = np.concatenate([[True], np.diff(t) > 0])
         motion = Motion(name=ann.path.stem, t=t[keep], hand=h[keep], robot_position=ann.robot_position,
                         human_position=ann.human_position, reference_otp=ann.reference_otp,
                         transfer_time=ann.transfer_time, chest=c[keep])

@@ -6,6 +6,8 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from otpviz.evaluation.datasets import Motion
 from otpviz.evaluation.metrics import MotionScore, Trace, motion_record, score_motion, summarize
 from otpviz.prediction.configs import make_predictor, trained_motions
@@ -14,11 +16,14 @@ from otpviz.types import PredictionStep
 
 
 def predict_motion(motion: Motion, config: PredictorConfig) -> list[PredictionStep]:
-    """Feed a motion's hand trajectory (and chest, for predictors that use it) frame by frame."""
+    """Feed a motion's hand trajectory (and chest, for predictors that use it) frame by frame; a
+    frame whose hand is NaN (lost by a tracker) is one the predictor coasts through."""
     predictor = make_predictor(config, motion.robot_position, motion.human_position)
     chest = motion.chest
+    seen = np.isfinite(motion.hand).all(axis=1)
     return [
-        predictor.update(float(t), motion.hand[k], None if chest is None else chest[k])
+        predictor.update(float(t), motion.hand[k], None if chest is None else chest[k]) if seen[k]
+        else predictor.coast(float(t))
         for k, t in enumerate(motion.t)
     ]
 

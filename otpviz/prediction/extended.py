@@ -26,13 +26,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.prediction.minjerk import minjerk_progress
-from otpviz.prediction.otp import body_point, check_observation
+from otpviz.prediction.otp import body_point, check_observation, held_step
 from otpviz.types import Event, Phase, PredictionStep
 
 
@@ -185,7 +185,7 @@ class ExtendedPredictor:
         t, hand = check_observation(t, hand_position, self.t_last)
         self.dt, self.t_last = (t - self.t_last if math.isfinite(self.t_last) else 0.0), t
         if self.phase is Phase.ENDED:
-            self.last = replace(self.last, t=t, events=(), time_to_transfer_s=None)  # an ended reach has no time left
+            self.last = held_step(self.last, t)
             return self.last
         c, v_c, rel, v_rel = self._observe(t, hand, self._chest(body_position))
         speed_rel = float(np.linalg.norm(v_rel))
@@ -211,6 +211,11 @@ class ExtendedPredictor:
             spread=self._spread(walking), time_to_transfer_s=self._time_to_transfer(),
         )
         return self.last
+
+    def coast(self, t: float) -> PredictionStep:
+        """The step in force at ``t`` (s), a frame where the hand is not seen: the last one held,
+        without its events (the walking end and the standing one look at the hand)."""
+        return held_step(self.last, t)
 
     def _spread(self, walking: bool) -> np.ndarray | None:
         """The 90 % region's half-axes around this step's prediction (m); extended gives none."""
@@ -332,16 +337,20 @@ class ExtendedPredictor:
         to_otp = prediction - hand
         dist = float(np.linalg.norm(to_otp))
         push_window(self.closing, (self.t_last, float(v @ to_otp) / max(dist, 1e-6)), cfg.end_fast_window_s)
+        if not self._near_robot(hand) or len(self.hand.samples) < 3:
+            return False
         to_robot = self.robot[:2] - hand[:2]
         near = float(np.linalg.norm(to_robot))
-        if near > cfg.end_near_robot_m or len(self.hand.samples) < 3:
-            return False
         closing = self.closing[-1][1]
         fastest = max(c for _, c in self.closing)
         stopped = closing < cfg.end_closing_mps and fastest > cfg.end_fast_mps and dist < cfg.end_near_prior_m
         # either way only after a reach: a person slowing down to stop has not handed over
         reached = fastest > cfg.end_fast_mps
         return stopped or (reached and float(v[:2] @ to_robot) / near < cfg.end_leave_mps)
+
+    def _near_robot(self, hand: np.ndarray) -> bool:
+        """Whether ``hand`` (robot frame, m) is within ``end_near_robot_m`` of the robot, horizontally."""
+        return float(np.linalg.norm(self.robot[:2] - hand[:2])) <= self.config.end_near_robot_m
 
     def _start_reach(self, t: float, u: np.ndarray) -> None:
         """t_0 and x_0 go back to the last sample, within ``onset_lookback_s``, where the hand was

@@ -16,7 +16,7 @@ provenance by ``docs/fit_learned.py``. Robot frame, meters and seconds throughou
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 from pathlib import Path
 
@@ -24,7 +24,7 @@ import numpy as np
 
 from otpviz.kinematics import least_squares_velocity, limit_speed
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
-from otpviz.types import Phase
+from otpviz.types import Event, Phase, PredictionStep
 
 #: the shipped weights (docs/fit_learned.py writes them)
 LEARNED_WEIGHTS = Path(__file__).with_name("learned_weights.npz")
@@ -339,9 +339,22 @@ class LearnedPredictor(ExtendedPredictor):
         run down to ``end_ttt_s``. Called right after the walking prior (its estimate)."""
         if self.time_to_transfer is None:
             return super()._walking_end(hand, prediction)
-        if float(np.linalg.norm(self.robot[:2] - hand[:2])) > self.config.end_near_robot_m:
-            return False
-        return self._ttt <= self.config.end_ttt_s
+        return self._near_robot(hand) and self._ttt <= self.config.end_ttt_s
+
+    def coast(self, t: float) -> PredictionStep:
+        """The last step held, its time to the transfer counted down since (s). A walker's hand
+        last seen near the robot that is then lost has mostly left the view beside the robot,
+        where it hands over: the reach ends when the count reaches ``end_ttt_s``, at the last
+        prediction (the hand last seen is behind it)."""
+        step = super().coast(t)
+        if self._ttt is None or self.phase is Phase.ENDED:
+            return step
+        left = self._ttt - max(t - self.t_last, 0.0)
+        if not (self._near_robot(self.hand.last) and left <= self.config.end_ttt_s):
+            return replace(step, time_to_transfer_s=left)
+        self.phase = Phase.ENDED
+        self.last = replace(step, phase=Phase.ENDED, events=(Event.END_TIME,), time_to_transfer_s=left)
+        return self.last
 
     def _time_to_transfer(self) -> float | None:
         return self._ttt

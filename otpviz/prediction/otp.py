@@ -85,6 +85,15 @@ def check_observation(t, hand_position, t_last: float) -> tuple[float, np.ndarra
     return t, x
 
 
+def held_step(last: PredictionStep | None, t: float) -> PredictionStep:
+    """``last`` (None: no step yet) as it stands at ``t`` (s) with no new observation: its events
+    were at its own time, and an ended reach has no time left."""
+    if last is None:
+        return PredictionStep(t=t, phase=Phase.IDLE)
+    ttt = None if last.phase is Phase.ENDED else last.time_to_transfer_s
+    return replace(last, t=t, events=(), time_to_transfer_s=ttt)
+
+
 def _finite_vec3(v, what: str) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if a.shape != (3,) or not np.isfinite(a).all():
@@ -185,6 +194,11 @@ class OTPPredictor:
             if self.ts is not None:
                 events.append(Event.DYNAMIC_USABLE)
         return self._predict(t, x, v, speed, events)
+
+    def coast(self, t: float) -> PredictionStep:
+        """The step in force at ``t`` (s), a frame where the hand is not seen: the last one held
+        (minimum jerk needs the hand to say where the reach ends), without its events."""
+        return held_step(self._last, t)
 
     # -- internals ---------------------------------------------------------------------------
 

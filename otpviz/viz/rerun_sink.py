@@ -479,6 +479,8 @@ def describe_event(e: Event, step) -> str:
         return f"t_s = {step.t:.3f} s: dynamic OTP usable"
     if e is Event.PEAK:
         return f"speed peak detected at {step.speed_mps:.2f} m/s: t_f -> {_s(step.tf)}"
+    if e is Event.END_TIME and step.time_to_transfer_s is not None:
+        return f"end of prediction: the estimated time to the transfer ran out ({step.time_to_transfer_s:+.2f} s)"
     if e is Event.END_TIME:
         return "end of prediction: t_f reached"
     return "end of prediction: hand moving away"
