@@ -277,12 +277,17 @@ def test_a_hand_lost_near_the_robot_ends_the_reach_when_its_time_runs_out(tmp_pa
 @pytest.mark.parametrize("name", ["fix+lin+tf", "extended"])
 def test_the_models_that_need_the_hand_hold_their_prediction_without_it(name):
     """paper's and extended's coast: the last step, stamped with the frame's time, no events;
-    before any prediction, idle."""
+    before any observation, idle."""
     from test_extended import walking_take
 
     m = walking_take()
     pred = make_predictor(CONFIGS[name], m.robot_position, m.human_position)
     assert pred.coast(0.0).phase is Phase.IDLE
+    idle = [pred.update(float(t), m.hand[k], m.chest[k]) for k, t in enumerate(m.t[:3])][-1]
+    held = pred.coast(float(m.t[3]))
+    assert idle.phase is held.phase is Phase.IDLE and held.speed_mps == idle.speed_mps
+    assert name == "extended" or idle.speed_mps > 0  # extended's is the hand's speed relative to the chest
+    pred = make_predictor(CONFIGS[name], m.robot_position, m.human_position)
     steps = [pred.update(float(t), m.hand[k], m.chest[k]) for k, t in enumerate(m.t[:45])]
     k = next(k for k, s in enumerate(steps) if s.integrated is not None)
     assert steps[-1].integrated is not None and k < 44

@@ -188,7 +188,8 @@ class OTPPredictor:
         events: list[Event] = []
         if self.phase is Phase.IDLE:
             if not self._intent(v):
-                return PredictionStep(t=t, phase=Phase.IDLE, speed_mps=speed)
+                self._last = PredictionStep(t=t, phase=Phase.IDLE, speed_mps=speed)
+                return self._last
             self.start(t, x, self._body)
             events.append(Event.INTENT)
             if self.ts is not None:
