@@ -247,12 +247,13 @@ def test_a_hand_lost_near_the_robot_ends_the_reach_when_its_time_runs_out(tmp_pa
     near = np.hypot(m.hand[:, 0] - m.robot_position[0], m.hand[:, 1] - m.robot_position[1]) <= cfg.end_near_robot_m
 
     def until(k_last):
+        """A predictor fed the frames up to ``k_last``, and its steps."""
         pred = make_predictor(cfg, m.robot_position, m.human_position)
-        steps = [pred.update(float(m.t[k]), m.hand[k], m.chest[k]) for k in range(k_last + 1)]
-        return pred, steps[-1]
+        return pred, [pred.update(float(m.t[k]), m.hand[k], m.chest[k]) for k in range(k_last + 1)]
 
     k_near = int(np.argmax(near))
-    pred, last = until(k_near)
+    pred, steps = until(k_near)
+    last = steps[-1]
     assert last.t0 is not None and last.phase is not Phase.ENDED and last.time_to_transfer_s == pytest.approx(0.3)
     t_seen = float(m.t[k_near])
     for dt in (0.1, 0.2, 0.29):
@@ -267,9 +268,10 @@ def test_a_hand_lost_near_the_robot_ends_the_reach_when_its_time_runs_out(tmp_pa
     assert all(s.phase is Phase.ENDED and s.events == () and s.time_to_transfer_s is None for s in after)
     np.testing.assert_array_equal(after[-1].integrated, last.integrated)
 
-    k_far = next(k for k in range(len(m.t)) if until(k)[1].t0 is not None)
+    k_far = next(k for k, s in enumerate(until(len(m.t) - 1)[1]) if s.t0 is not None)
     assert not near[k_far]
-    pred, last = until(k_far)
+    pred, steps = until(k_far)
+    last = steps[-1]
     far = pred.coast(float(m.t[k_far]) + 2.0)
     assert far.phase is last.phase and far.time_to_transfer_s == pytest.approx(0.3 - 2.0)
 
