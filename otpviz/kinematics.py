@@ -4,6 +4,7 @@ least-squares velocity, shared by the body tracker and the predictors."""
 from __future__ import annotations
 
 from collections import deque
+from operator import mul
 
 import numpy as np
 
@@ -21,13 +22,14 @@ def least_squares_velocity(samples) -> np.ndarray:
     n = len(samples)
     if n < 2:
         return np.zeros(3)
-    t_mean = sum(s[0] for s in samples) / n
-    dts = [s[0] - t_mean for s in samples]
-    denom = sum(d * d for d in dts)
+    ts, xs, ys, zs = zip(*samples)
+    t_mean = sum(ts) / n
+    dts = [t - t_mean for t in ts]
+    denom = sum(map(mul, dts, dts))
     if denom <= 0.0:
         return np.zeros(3)
     # sum(dt) == 0, so the position means drop out of the slope
-    return np.array([sum(d * s[i] for d, s in zip(dts, samples)) / denom for i in (1, 2, 3)])
+    return np.array([sum(map(mul, dts, xs)) / denom, sum(map(mul, dts, ys)) / denom, sum(map(mul, dts, zs)) / denom])
 
 
 def limit_speed(previous_m: np.ndarray, target_m: np.ndarray, dt_s: float, max_speed_mps: float) -> np.ndarray:

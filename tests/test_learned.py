@@ -8,11 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from otpviz.types import Event, Phase
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
 from otpviz.prediction.learned import (
-    WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, Trees, load_mlp, load_spread, load_time_to_transfer,
+    WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, Trees, load_mlp, mean_and_std, load_spread, load_time_to_transfer,
     load_trees, provenance,
 )
 
@@ -34,6 +37,16 @@ def test_features_of_a_hand_moving_at_constant_velocity_before_a_still_chest():
         # the sample at or before t - lag: the lag rounds down to whole frames
         frames = int(np.floor(lag * 30 + 1e-6))
         np.testing.assert_allclose([x[f"hand-chest change over {lag:.1f} s {a}"] for a in "xyz"], v * frames / 30, atol=1e-9)
+
+
+@settings(max_examples=300, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(1, 8), st.integers(1, 3)), elements=st.floats(-1e3, 1e3)))
+def test_the_ensemble_mean_and_spread_are_numpys_to_the_bit(members):
+    """The faster mean and std of the members are np.mean's and np.std's, bit for bit: the shipped
+    figures and the spread model were computed with those."""
+    mean, std = mean_and_std(members)
+    np.testing.assert_array_equal(mean, members.mean(axis=0))
+    np.testing.assert_array_equal(std, members.std(axis=0))
 
 
 def test_a_snap_is_left_out_of_the_features_as_a_dropped_frame_is():

@@ -131,15 +131,16 @@ class _Track:
         self.last: np.ndarray | None = None
 
     def add(self, t: float, x: np.ndarray) -> bool:
+        p = x.tolist()
         if self.samples:
             t_prev, *p_prev = self.samples[-1]
-            if np.linalg.norm(x - np.asarray(p_prev)) > self.max_speed * max(t - t_prev, 1e-3):
+            if math.dist(p, p_prev) > self.max_speed * max(t - t_prev, 1e-3):
                 self.rejected += 1
                 if self.rejected <= self.max_rejected:
                     return False  # a snap: keep the velocity of the points around it
                 self.samples.clear()  # not a snap: the track moved for good, start over there
         self.rejected = 0
-        self.samples.append((t, *x.tolist()))
+        self.samples.append((t, *p))
         while len(self.samples) > self.min_samples and self.samples[0][0] < t - self.window_s:
             self.samples.popleft()
         self.last = x
@@ -159,6 +160,7 @@ class ExtendedPredictor:
         cfg = self.config = config
         self.robot = np.asarray(robot_position, dtype=float)
         self.human = np.asarray(human_position, dtype=float)
+        self.walking_weights = np.asarray(cfg.walking_weights, dtype=float)  # (14, 3)
         self.body = _Track(cfg.body_window_s, cfg.max_hand_speed_mps, cfg.max_rejected)
         # walking or standing is decided on the last moments: a person who walks up and stops
         # before reaching is standing by the time the reach starts
@@ -266,7 +268,7 @@ class ExtendedPredictor:
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         """The OTP a walking person's reach heads for (robot frame, m): the linear prior."""
-        return self.robot + walking_features(self.robot, c, v_c, hand) @ np.asarray(self.config.walking_weights)
+        return self.robot + walking_features(self.robot, c, v_c, hand) @ self.walking_weights
 
     def _track_reach(self, t, c, v_rel, speed_rel, near, events) -> None:
         """A standing person's reach: its onset (t_0), then its relative speed peak (t_f). ``near``:

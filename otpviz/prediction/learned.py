@@ -96,7 +96,7 @@ class Mlp:
         return (a @ w)[:, 0, :] + b
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return self.members(x).mean(axis=0)
+        return mean_and_std(self.members(x))[0]
 
     def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         return ({f"{prefix}mean": self.mean, f"{prefix}scale": self.scale}
@@ -115,6 +115,14 @@ class Mlp:
         if trees is not None:
             arrays |= trees.arrays()
         np.savez_compressed(path, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
+
+
+def mean_and_std(members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mean and (population) std over axis 0, as ``np.mean`` and ``np.std`` compute them
+    (the same sums), in a third of their time on a (5, 3) array."""
+    mean = np.add.reduce(members, axis=0) / len(members)
+    d = members - mean
+    return mean, np.sqrt(np.add.reduce(d * d, axis=0) / len(members))
 
 
 TTT_PREFIX = "ttt_"  # the time-to-transfer MLP's arrays in a weights file
@@ -280,18 +288,20 @@ class ReachFeatures:
         t, *h = self.hand.samples[-1]
         h, c = np.asarray(h), self.chest.last
         rel = h - c
-        lags = [rel - (_at(self.hand.samples, t - lag) - _at(self.chest.samples, t - lag)) for lag in FEATURE_LAGS_S]
+        then = [t - lag for lag in FEATURE_LAGS_S]
+        hands = np.array([_at(self.hand.samples, s) for s in then])  # (lags, 3)
+        chests = np.array([_at(self.chest.samples, s) for s in then])
         recent = [s for s in self.hand.samples if s[0] >= t - HAND_VELOCITY_S - 1e-9]
-        return np.concatenate([h - robot, c - robot, least_squares_velocity(self.chest.samples)[:2], rel, *lags,
-                               least_squares_velocity(recent)])
+        return np.concatenate([h - robot, c - robot, least_squares_velocity(self.chest.samples)[:2], rel,
+                               (rel - (hands - chests)).ravel(), least_squares_velocity(recent)])
 
 
-def _at(samples, t: float) -> np.ndarray:
-    """The latest sample at or before ``t`` (the oldest one if none is)."""
+def _at(samples, t: float) -> tuple[float, float, float]:
+    """The latest sample's point at or before ``t`` (the oldest one's if none is)."""
     for s in reversed(samples):
         if s[0] <= t + 1e-9:
-            return np.asarray(s[1:])
-    return np.asarray(samples[0][1:])
+            return s[1:]
+    return samples[0][1:]
 
 
 class LearnedPredictor(ExtendedPredictor):
@@ -322,9 +332,8 @@ class LearnedPredictor(ExtendedPredictor):
         self._x = self.features.vector(self.robot)
         if self.time_to_transfer is not None and self.started is not None:  # shown while predicting
             self._ttt = float(self.time_to_transfer(self._x)[0])
-        members = self.mlp.members(self._x)
-        self._ensemble_std = share * members.std(axis=0)
-        learnt = members.mean(axis=0)  # OTP - hand
+        learnt, std = mean_and_std(self.mlp.members(self._x))  # OTP - hand
+        self._ensemble_std = share * std
         if self.trees is not None:
             learnt = 0.5 * (learnt + self.trees(self._x))
         learnt = hand + learnt
