@@ -15,13 +15,13 @@ import numpy as np
 
 from otpviz.geometry import CameraMount
 from otpviz.prediction.configs import make_predictor
-from otpviz.prediction.otp import PredictorConfig
+from otpviz.prediction.otp import PredictorConfig, held_step
 from otpviz.sources.annotations import Annotation
 from otpviz.tracking.body import BodyTracker
 from otpviz.tracking.hand import check_depth
 from otpviz.tracking.init import DepthInitializer, Initializer
 from otpviz.tracking.tracker import HandTracker
-from otpviz.types import Frame, HandObservation, Phase, PredictionStep, TrackStatus
+from otpviz.types import Frame, HandObservation, PredictionStep, TrackStatus
 
 log = logging.getLogger(__name__)
 
@@ -94,9 +94,10 @@ class Session:
         for name, pred in self.predictors.items():
             try:
                 self._last[name] = pred.update(obs.t, self._hand, obs.body_robot) if seen else pred.coast(obs.t)
-            except ValueError as exc:  # a repeated timestamp after a re-init, say
+            except ValueError as exc:  # an observation the predictor refuses: its last step holds
                 log.debug("%s: %s", name, exc)
-        steps = {name: self._last.get(name, PredictionStep(t=obs.t, phase=Phase.IDLE)) for name in self.predictors}
+                self._last[name] = held_step(self._last.get(name), obs.t)
+        steps = dict(self._last)
         ann = self.annotation
         sf = SessionFrame(
             index=self.index,

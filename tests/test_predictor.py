@@ -270,3 +270,34 @@ def test_config_overrides_are_named_like_that_and_checked():
                          ("paper:linear_weights=maybe", "not a valid bool"), ("paper:intent_s=nan", "not a valid float")):
         with pytest.raises(UnknownConfigError, match=message):
             resolve_configs([bad])
+
+
+def test_a_session_holds_a_predictors_last_step_on_an_observation_it_refuses():
+    """A frame whose time does not follow the last one's (a tracker that repeats a frame): every
+    predictor's step for it is its last step stamped with that frame's time, without the events,
+    so a viewer does not announce the intent twice."""
+    from otpviz.session import Session
+    from otpviz.types import HandObservation, TrackStatus
+
+    class Repeater:  # a tracker whose observations are given
+        mount = None
+
+        def __init__(self, observations):
+            self.observations = list(observations)
+
+        def process(self, frame, body=None):
+            return [self.observations.pop(0)]
+
+    chest = np.array([0.0, 1.2, 1.2])  # robot frame, within start_distance_m of the default robot
+
+    def obs(t, k):
+        return HandObservation(t=t, frame_number=k, status=TrackStatus.TRACKING, position_robot=chest + [0.1, -0.3, -0.2],
+                               body_robot=chest)
+
+    session = Session(Repeater([obs(0.0, 0), obs(0.0, 1), obs(1 / 30, 2)]), [CONFIGS["extended"], PredictorConfig()], None)
+    first, repeated, after = (session.process(None)[0] for _ in range(3))
+    assert Event.INTENT in first.steps["extended"].events
+    for name, step in repeated.steps.items():
+        assert step.t == 0.0 and step.events == () and step.phase is first.steps[name].phase
+    np.testing.assert_array_equal(repeated.steps["extended"].integrated, first.steps["extended"].integrated)
+    assert after.steps["extended"].t == 1 / 30 and list(after.steps) == ["extended", "paper"]

@@ -361,9 +361,7 @@ class RerunSink:
                           rr.TextLogLevel.WARN if e == "track_lost" else rr.TextLogLevel.INFO))
         if obs.status is TrackStatus.LOST and not obs.events:
             lines.append((f"frame {obs.frame_number}: lost ({obs.reason})", rr.TextLogLevel.WARN))
-        for name, step in sf.steps.items():
-            if step.t != obs.t:
-                continue
+        for name, step in sf.steps.items():  # every step is this frame's: held ones carry no events
             for e in step.events:
                 lines.append((f"frame {obs.frame_number} [{name}]: {describe_event(e, step)}", rr.TextLogLevel.INFO))
         for text, level in lines:
