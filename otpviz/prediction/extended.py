@@ -339,10 +339,10 @@ class ExtendedPredictor:
         to_otp = prediction - hand
         dist = float(np.linalg.norm(to_otp))
         push_window(self.closing, (self.t_last, float(v @ to_otp) / max(dist, 1e-6)), cfg.end_fast_window_s)
-        if not self._near_robot(hand) or len(self.hand.samples) < 3:
-            return False
         to_robot = self.robot[:2] - hand[:2]
-        near = float(np.linalg.norm(to_robot))
+        near = float(np.linalg.norm(to_robot))  # as _near_robot has it
+        if near > cfg.end_near_robot_m or len(self.hand.samples) < 3:
+            return False
         closing = self.closing[-1][1]
         fastest = max(c for _, c in self.closing)
         stopped = closing < cfg.end_closing_mps and fastest > cfg.end_fast_mps and dist < cfg.end_near_prior_m
