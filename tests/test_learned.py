@@ -15,8 +15,8 @@ from hypothesis.extra.numpy import arrays
 from otpviz.types import Event, Phase
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
 from otpviz.prediction.learned import (
-    WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, Trees, load_mlp, mean_and_std, load_spread, load_time_to_transfer,
-    load_trees, provenance,
+    WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, Trees, load_mlp, load_spread, load_time_to_transfer,
+    load_trees, mean_and_std, provenance,
 )
 
 

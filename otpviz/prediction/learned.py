@@ -119,7 +119,7 @@ class Mlp:
 
 def mean_and_std(members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The mean and (population) std over axis 0, as ``np.mean`` and ``np.std`` compute them
-    (the same sums), in a third of their time on a (5, 3) array."""
+    (the same sums), in less than half their time on a (5, 3) array (13 against 29 µs)."""
     mean = np.add.reduce(members, axis=0) / len(members)
     d = members - mean
     return mean, np.sqrt(np.add.reduce(d * d, axis=0) / len(members))
