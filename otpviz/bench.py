@@ -15,6 +15,7 @@ from otpviz.evaluation.datasets import Motion, find_motion_files, load_motion
 from otpviz.evaluation.runner import evaluate
 from otpviz.evaluation.synthetic import static_handover_set
 from otpviz.prediction.configs import CONFIGS, make_predictor, resolve_configs
+from otpviz.types import Phase
 
 from otpviz import BUNDLED_RECORDING, DEV_SET
 
@@ -27,20 +28,25 @@ def bench_motions(dataset: Path | None) -> tuple[list[Motion], str]:
 
 
 def predictor_update_ms(motions: list[Motion], config_name: str = "paper") -> dict[str, float]:
-    """Median and p95 wall time of one ``update`` call, ms."""
+    """Median and p95 wall time of one ``update`` call, ms; and of the calls that predict (a
+    step in fixation or blending): the median over all calls counts the cheap ones before a
+    reach starts and after it ends."""
     cfg = resolve_configs([config_name])[0]
-    times = []
+    times, predicting = [], []
     clock = time.perf_counter_ns
     for m in motions:
         pred = make_predictor(cfg, m.robot_position, m.human_position)
         chest = m.chest if m.chest is not None else [None] * len(m.t)
         for t, x, c in zip(m.t.tolist(), m.hand, chest):
             t_start = clock()
-            pred.update(t, x, c)
+            step = pred.update(t, x, c)
             times.append(clock() - t_start)
+            predicting.append(step.phase in (Phase.FIXATION, Phase.BLENDING))
     arr = np.array(times) / 1e6
+    busy = arr[np.array(predicting)] if any(predicting) else arr
     key = "predictor_update_ms" if config_name == "paper" else f"predictor_{config_name}_ms"
-    return {f"{key}_median": float(np.median(arr)), f"{key}_p95": float(np.percentile(arr, 95))}
+    return {f"{key}_median": float(np.median(arr)), f"{key}_p95": float(np.percentile(arr, 95)),
+            f"{key}_predicting_median": float(np.median(busy)), f"{key}_predicting_p95": float(np.percentile(busy, 95))}
 
 
 def eval_throughput(motions: list[Motion]) -> dict[str, float]:
@@ -244,12 +250,14 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
     out.update(predictor_update_ms(motions))
     echo(
         f"  predictor update (paper): median {out['predictor_update_ms_median']:.4f} ms, "
-        f"p95 {out['predictor_update_ms_p95']:.4f} ms   (target <= 0.05 ms)"
+        f"p95 {out['predictor_update_ms_p95']:.4f} ms   (target <= 0.05 ms); while predicting: median "
+        f"{out['predictor_update_ms_predicting_median']:.4f} ms, p95 {out['predictor_update_ms_predicting_p95']:.4f} ms"
     )
     out.update(predictor_update_ms(motions, "learned"))
     echo(
         f"  predictor update (learned): median {out['predictor_learned_ms_median']:.4f} ms, "
-        f"p95 {out['predictor_learned_ms_p95']:.4f} ms   (target <= 0.1 ms, <= 0.5 ms)"
+        f"p95 {out['predictor_learned_ms_p95']:.4f} ms   (target <= 0.1 ms, <= 0.5 ms); while predicting: median "
+        f"{out['predictor_learned_ms_predicting_median']:.4f} ms, p95 {out['predictor_learned_ms_predicting_p95']:.4f} ms"
     )
     out.update(eval_throughput(motions))
     echo(
