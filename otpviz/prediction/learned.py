@@ -96,7 +96,7 @@ class Mlp:
         return (a @ w)[:, 0, :] + b
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return mean_and_std(self.members(x))[0]
+        return ensemble_mean(self.members(x))
 
     def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         return ({f"{prefix}mean": self.mean, f"{prefix}scale": self.scale}
@@ -117,10 +117,15 @@ class Mlp:
         np.savez_compressed(path, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
 
 
+def ensemble_mean(members: np.ndarray) -> np.ndarray:
+    """The mean over axis 0, as ``np.mean`` computes it (the same sum), without its overhead."""
+    return np.add.reduce(members, axis=0) / len(members)
+
+
 def mean_and_std(members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The mean and (population) std over axis 0, as ``np.mean`` and ``np.std`` compute them
     (the same sums), in less than half their time on a (5, 3) array (13 against 29 µs)."""
-    mean = np.add.reduce(members, axis=0) / len(members)
+    mean = ensemble_mean(members)
     d = members - mean
     return mean, np.sqrt(np.add.reduce(d * d, axis=0) / len(members))
 
