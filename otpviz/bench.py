@@ -247,18 +247,14 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
         warn(f"otpviz: warning: no dataset at {dataset}; the predictor figures use {label}")
     echo(f"predictor benchmarks on {label}: {len(motions)} motions, {sum(len(m.t) for m in motions)} frames")
     out: dict[str, float] = {}
-    out.update(predictor_update_ms(motions))
-    echo(
-        f"  predictor update (paper): median {out['predictor_update_ms_median']:.4f} ms, "
-        f"p95 {out['predictor_update_ms_p95']:.4f} ms   (target <= 0.05 ms); while predicting: median "
-        f"{out['predictor_update_ms_predicting_median']:.4f} ms, p95 {out['predictor_update_ms_predicting_p95']:.4f} ms"
-    )
-    out.update(predictor_update_ms(motions, "learned"))
-    echo(
-        f"  predictor update (learned): median {out['predictor_learned_ms_median']:.4f} ms, "
-        f"p95 {out['predictor_learned_ms_p95']:.4f} ms   (target <= 0.1 ms, <= 0.5 ms); while predicting: median "
-        f"{out['predictor_learned_ms_predicting_median']:.4f} ms, p95 {out['predictor_learned_ms_predicting_p95']:.4f} ms"
-    )
+    for name, key, target in (("paper", "predictor_update_ms", "<= 0.05 ms"),
+                              ("learned", "predictor_learned_ms", "<= 0.1 ms, <= 0.5 ms")):
+        out.update(predictor_update_ms(motions, name))
+        echo(
+            f"  predictor update ({name}): median {out[f'{key}_median']:.4f} ms, p95 {out[f'{key}_p95']:.4f} ms   "
+            f"(target {target}); while predicting: median {out[f'{key}_predicting_median']:.4f} ms, "
+            f"p95 {out[f'{key}_predicting_p95']:.4f} ms"
+        )
     out.update(eval_throughput(motions))
     echo(
         f"  eval, all {out['eval_configs']} configs: {out['eval_motions_per_s']:.1f} motions/s "
