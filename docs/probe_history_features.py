@@ -5,8 +5,8 @@
 ``ReachFeatures`` look back 0.5 s at most (1.0 s for the chest's velocity). This probe adds, one
 group at a time, what a reach's longer course might tell of its end, all causal and all from the
 hand and chest a predictor gets:
-- ``peak``: the hand's peak speed over the last 1.5 s, the time since that peak (s), and today's
-  speed over it (a minimum-jerk reach peaks half-way);
+- ``peak``: the hand's peak speed over the last 1.5 s, the time since that peak (s), and the speed now
+  as a share of it (a minimum-jerk reach peaks half-way);
 - ``lag1``: the change of hand - chest over 1.0 s;
 - ``dist``: the hand's horizontal distance to the robot now, its least over 1.5 s, and how much it
   fell over 1.5 s.
