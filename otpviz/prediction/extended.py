@@ -339,8 +339,7 @@ class ExtendedPredictor:
         to_otp = prediction - hand
         dist = float(np.linalg.norm(to_otp))
         push_window(self.closing, (self.t_last, float(v @ to_otp) / max(dist, 1e-6)), cfg.end_fast_window_s)
-        to_robot = self.robot[:2] - hand[:2]
-        near = float(np.linalg.norm(to_robot))  # as _near_robot has it
+        to_robot, near = self._to_robot(hand)
         if near > cfg.end_near_robot_m or len(self.hand.samples) < 3:
             return False
         closing = self.closing[-1][1]
@@ -350,9 +349,14 @@ class ExtendedPredictor:
         reached = fastest > cfg.end_fast_mps
         return stopped or (reached and float(v[:2] @ to_robot) / near < cfg.end_leave_mps)
 
+    def _to_robot(self, hand: np.ndarray) -> tuple[np.ndarray, float]:
+        """The horizontal offset from ``hand`` (robot frame, m) to the robot, and its length (m)."""
+        to_robot = self.robot[:2] - hand[:2]
+        return to_robot, float(np.linalg.norm(to_robot))
+
     def _near_robot(self, hand: np.ndarray) -> bool:
         """Whether ``hand`` (robot frame, m) is within ``end_near_robot_m`` of the robot, horizontally."""
-        return float(np.linalg.norm(self.robot[:2] - hand[:2])) <= self.config.end_near_robot_m
+        return self._to_robot(hand)[1] <= self.config.end_near_robot_m
 
     def _start_reach(self, t: float, u: np.ndarray) -> None:
         """t_0 and x_0 go back to the last sample, within ``onset_lookback_s``, where the hand was
