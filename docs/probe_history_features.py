@@ -29,6 +29,7 @@ import fit_learned as fl
 import probe_time_to_transfer as pt
 from otpviz.evaluation.datasets import find_motion_files, load_motion
 from otpviz.kinematics import least_squares_velocity
+from otpviz.prediction.learned import point_at
 
 HISTORY_S = 1.5
 GROUPS = ("peak", "lag1", "dist")
@@ -59,17 +60,10 @@ class History:
         hand = np.array(self.hand)[:, 1:]
         to_robot = np.linalg.norm(hand[:, :2] - robot[:2], axis=1)
         rel_now = hand[-1] - np.array(self.chest[-1][1:])
-        rel_then = np.array(_at(self.hand, t - 1.0)) - np.array(_at(self.chest, t - 1.0))
+        rel_then = np.subtract(point_at(self.hand, t - 1.0), point_at(self.chest, t - 1.0))
         return {"peak": [speed[k, 1], t - speed[k, 0], speed[-1, 1] / max(speed[k, 1], 0.1)],
                 "lag1": list(rel_now - rel_then),
                 "dist": [to_robot[-1], to_robot.min(), to_robot[0] - to_robot[-1]]}
-
-
-def _at(samples, t: float):
-    for s in reversed(samples):
-        if s[0] <= t + 1e-9:
-            return s[1:]
-    return samples[0][1:]
 
 
 def samples(motions):

@@ -294,14 +294,14 @@ class ReachFeatures:
         h, c = np.asarray(h), self.chest.last
         rel = h - c
         then = [t - lag for lag in FEATURE_LAGS_S]
-        hands = np.array([_at(self.hand.samples, s) for s in then])  # (lags, 3)
-        chests = np.array([_at(self.chest.samples, s) for s in then])
+        hands = np.array([point_at(self.hand.samples, s) for s in then])  # (lags, 3)
+        chests = np.array([point_at(self.chest.samples, s) for s in then])
         recent = [s for s in self.hand.samples if s[0] >= t - HAND_VELOCITY_S - 1e-9]
         return np.concatenate([h - robot, c - robot, least_squares_velocity(self.chest.samples)[:2], rel,
                                (rel - (hands - chests)).ravel(), least_squares_velocity(recent)])
 
 
-def _at(samples, t: float) -> tuple[float, float, float]:
+def point_at(samples, t: float) -> tuple[float, float, float]:
     """The latest sample's point at or before ``t`` (the oldest one's if none is)."""
     for s in reversed(samples):
         if s[0] <= t + 1e-9:
