@@ -155,6 +155,8 @@ def eval_cmd(
     json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write the figures as JSON here.")] = None,
     csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per motion and config here.")] = None,
     rrd_out: Annotated[Optional[Path], typer.Option("--rrd", metavar="F.rrd", help="Write the run as a Rerun dashboard here.")] = None,
+    markdown_out: Annotated[Optional[Path], typer.Option(
+        "--markdown", metavar="F.md", help="Write the figures as Markdown tables here, headed by this command.")] = None,
     list_configs: Annotated[bool, typer.Option("--list-configs", help="List the configurations and exit.")] = False,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
@@ -163,7 +165,7 @@ def eval_cmd(
     """Score predictor configurations with the paper's protocol: on motion files, or end to end
     (depth -> tracker -> predictors) on recordings. A motion or recording that cannot be read is
     named, the others are scored, and the exit code is 1."""
-    from otpviz.evaluation.report import format_csv, format_table
+    from otpviz.evaluation.report import format_csv, format_markdown, format_table
     from otpviz.prediction.configs import describe_configs, resolve_configs
     from otpviz.viz.dashboard import write_dashboard
 
@@ -173,7 +175,7 @@ def eval_cmd(
     if not paths:
         raise UserError("nothing to score: pass motion CSVs, recordings or folders of them (see otpviz eval --help)")
     configs = resolve_configs(config)
-    outs = [json_out, csv_out, check_suffix(rrd_out, ".rrd", "--rrd")]
+    outs = [json_out, csv_out, check_suffix(rrd_out, ".rrd", "--rrd"), markdown_out]
     kind, result = _score(paths, configs, outs, force, workers, scheduler,
                           lambda n, kind: f"{plural(n, kind)} x {plural(len(configs), 'config')}")
     if result.skipped:
@@ -184,6 +186,7 @@ def eval_cmd(
     write_output(json_out, lambda: json.dumps(result.to_json(), indent=1) + "\n")
     write_output(csv_out, lambda: format_csv(result))
     write_output(rrd_out, write=lambda p: write_dashboard(result, p, p.stem))
+    write_output(markdown_out, lambda: format_markdown(result, _command_line()))
     if result.failures:
         raise typer.Exit(1)
 
@@ -368,6 +371,75 @@ def synth_motions_cmd(
     for m in motions:
         save_motion(m, out)
     typer.echo(f"wrote {plural(len(motions), 'motion')} to {out}")
+
+
+@command("fit")
+def fit_cmd(
+    data: Annotated[list[Path], typer.Argument(
+        metavar="DATA...", help="Motion folders or CSVs in the dataset format (each with its _chest.csv; "
+        "its _skeleton.npz too, for --renders).")],
+    out: Annotated[Path, typer.Option("--out", "-o", metavar="W.npz", help="The weights file to write.")],
+    renders: Annotated[bool, typer.Option(
+        "--renders/--no-renders", help="Also train on each motion rendered from its skeleton and tracked, as the depth "
+        "pipeline sees it (minutes per hundred motions); --no-renders trains on the files alone.")] = True,
+    epochs: Annotated[int, typer.Option(
+        metavar="N", help="Training epochs of the OTP networks, 1..10000 (the time-to-transfer networks get 60/150 as "
+        "many); fewer for a quick run.")] = 150,
+    seed: Annotated[int, typer.Option(metavar="S", help="Random seed, 0..2^32-1: networks, noisy copies and folds.")] = 0,
+    hold_out: Annotated[int, typer.Option(
+        "--hold-out", metavar="N", help="Never train on the last N motions given; score the final models on them.")] = 0,
+    workers: WorkersOpt = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing weights file.")] = False,
+) -> None:
+    """Train learned's models on your motions and write them, with their provenance and
+    cross-validated figures, to a weights file; run them with -c learned:weights_file=W.npz."""
+    from otpviz.training.fit import FitSettings, check_renderable, fit, save_weights, split
+
+    if out.suffix != ".npz":
+        raise UserError(f"{out}: the weights file must be an .npz file")
+    if not 1 <= epochs <= 10000:
+        raise UserError(f"--epochs must be in 1..10000, got {epochs}")
+    check_seed(seed)
+    check_workers(workers)
+    check_outputs([out], data, force)
+    settings = FitSettings(epochs=epochs, seed=seed, renders=renders, hold_out=hold_out)
+    found = split(data, hold_out, settings.folds)
+    check_outputs([out], found.inputs(), force)
+    if renders:
+        check_renderable(found)
+    left = f", {len(found.left_out)} left out ({_reasons(found.left_out)})" if found.left_out else ""
+    typer.echo(f"training on {plural(len(found.train), 'motion')}, {len(found.held_out)} held out{left}", err=True)
+    progress = lambda label, total: typer.progressbar(length=total, label=label, file=sys.stderr)  # noqa: E731
+    nets, spread, prov = fit(found, settings, workers, progress)
+    partial = out.with_name(f".{out.stem}.partial.npz")  # written whole, then renamed: no half file on a failure
+    try:
+        save_weights(nets, partial, spread, prov)
+        partial.replace(out)
+    finally:
+        partial.unlink(missing_ok=True)
+    typer.echo(f"{settings.folds}-fold cross-validation: {_figures(prov['cv'])}")
+    if prov["held_out"] is not None:
+        typer.echo(f"held out ({len(found.held_out)}): {_figures(prov['held_out'])}")
+    typer.echo(f"wrote {out}. Run it with: otpviz eval DATA -c learned:weights_file={out}")
+
+
+def _command_line() -> str:
+    """This run's command as typed (program name ``otpviz``), for outputs that name their source."""
+    import shlex
+
+    return shlex.join(["otpviz", *sys.argv[1:]])
+
+
+def _reasons(left_out: dict[str, str]) -> str:
+    from collections import Counter
+
+    return ", ".join(f"{n} {why}" for why, n in Counter(left_out.values()).items())
+
+
+def _figures(h: dict) -> str:
+    return (f"0.5 s before {h['lead_0.5s_10/15cm'][0]} / {h['lead_0.5s_10/15cm'][1]} %, 0.2 s before "
+            f"{h['lead_0.2s_10/15cm'][0]} / {h['lead_0.2s_10/15cm'][1]} %, the end {h['end_10/15cm'][0]} / "
+            f"{h['end_10/15cm'][1]} % inside 10 / 15 cm; coarse box {h['coarse_box_all']} %")
 
 
 @command("bench")

@@ -159,15 +159,10 @@ def test_a_body_track_lost_for_a_while_holds_the_last_chest(cfg):
 
 
 def test_walking_prior_has_the_provenance_it_claims(dev_set):
-    """WALKING_WEIGHTS are what docs/fit_extended.py fits on dev motions 0-249."""
-    import sys
-    from pathlib import Path
-
+    """WALKING_WEIGHTS are what scripts/fit_extended.py fits on dev motions 0-249."""
     from otpviz.evaluation.datasets import find_motion_files, load_motion
     from otpviz.prediction.extended import WALKING_WEIGHTS
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs"))
-    from fit_extended import fit
+    from otpviz.training.linear_prior import fit_linear_prior as fit
 
     motions = [load_motion(f) for f in find_motion_files([dev_set])]
     dev = [m for m in motions if m.valid and int(m.name.rsplit("_", 1)[1]) < 250]

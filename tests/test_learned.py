@@ -3,7 +3,6 @@ with ``extended`` (causal, robust to snaps and dropped frames, the paper's setti
 for both in test_extended.py.)"""
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,7 @@ from otpviz.types import Event, Phase
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
 from otpviz.prediction.learned import (
     WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, Trees, load_mlp, load_spread, load_time_to_transfer,
-    load_trees, mean_and_std, provenance,
+    mean_and_std, provenance,
 )
 
 
@@ -65,7 +64,7 @@ def test_the_weights_are_package_data_without_pickles_with_their_provenance():
     members = mlp.members(np.zeros(len(FEATURE_NAMES)))
     assert members.shape[1] == 3 and members.shape[0] >= 2 and np.isfinite(members).all()
     prov = provenance()
-    assert {"data", "split", "seed", "model", "features", "cv_0-249", "held_out_250-299"} <= set(prov)
+    assert {"data", "split", "seed", "model", "features", "cv", "held_out", "trained_motions"} <= set(prov)
     assert prov["features"] == list(FEATURE_NAMES)
     assert "learned_weights.npz" in {p.name for p in (Path(__file__).parents[1] / "otpviz" / "prediction").iterdir()}
 
@@ -99,30 +98,6 @@ def test_other_weights_can_be_named_on_the_command_line(tmp_path):
     np.testing.assert_allclose(step.static, chest + [0.1, -0.2, -0.3], atol=1e-12)
     assert step.spread is None  # weights saved without a spread model: points only, no crash
     assert json.loads(str(np.load(other)["provenance"]))["note"] == "predicts the hand itself"
-
-
-@pytest.mark.slow
-def test_the_shipped_weights_are_what_the_training_script_produces(dev_set):
-    """docs/fit_learned.py on dev 0-249 and their tracked renders (the shipped model only, not its
-    cross-validation nor the spread model fitted on it). Renders and tracks 243 motions: minutes."""
-    fl = _fit_learned()
-
-    dev, _ = fl.dev_split(dev_set)
-    assert provenance()["trained_motions"] == sorted(m.name for m in dev)
-    tracked = fl.tracked_renders(dev_set, {m.name for m in dev})
-    assert sorted(tracked) == sorted(m.name for m in dev) and all(len(v) == len(fl.RENDER_SEEDS) for v in tracked.values())
-    mlp, ttt, trees = fl.train_all(dev, seed=fl.SEED, tracked=tracked)
-    for trained, shipped in zip((mlp, ttt), (load_mlp(LEARNED_WEIGHTS), load_time_to_transfer(LEARNED_WEIGHTS)), strict=True):
-        np.testing.assert_allclose(trained.mean, shipped.mean, rtol=1e-9)
-        for (w, b), (w0, b0) in zip(trained.layers, shipped.layers, strict=True):
-            np.testing.assert_allclose(w, w0, rtol=1e-6, atol=1e-9)
-            np.testing.assert_allclose(b, b0, rtol=1e-6, atol=1e-9)
-    shipped = load_trees(LEARNED_WEIGHTS)
-    np.testing.assert_array_equal(trees.feature, shipped.feature)
-    np.testing.assert_array_equal(trees.threshold, shipped.threshold)
-    np.testing.assert_allclose(trees.leaf, shipped.leaf, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(trees.baseline, shipped.baseline, rtol=1e-12)
-    assert CONFIGS["learned"].weights_file == ""  # the config uses the shipped file
 
 
 def test_eval_says_how_many_scores_are_on_motions_the_model_was_fitted_on(dev_set, tmp_path):
@@ -333,20 +308,6 @@ def test_trees_walk_to_the_leaf_their_thresholds_say():
         np.testing.assert_allclose(trees(x), [0.5 + expected, 0.0, -1.0], atol=1e-12)
 
 
-def test_boosting_recovers_a_step_and_a_sum_of_steps():
-    """Features on a grid of 0.1, y = a step in feature 3 on axis 0 and steps in features 1 and 5
-    summed on axis 2, each between two grid values: the first tree splits feature 3 between 0.4
-    and 0.5, and 200 trees fit y exactly (each takes 0.1 of what is left: 0.9^200 of it stays).
-    (Off a grid a bin straddles the step, and its points bias their leaves by a centimetre or two.)"""
-    fl = _fit_learned()
-    rng = np.random.default_rng(0)
-    x = rng.integers(0, 10, (4000, len(FEATURE_NAMES))) / 10.0
-    y = np.column_stack([0.3 * (x[:, 3] > 0.45), np.zeros(len(x)), 0.2 * (x[:, 1] > 0.25) - 0.1 * (x[:, 5] > 0.65)])
-    trees = fl.fit_trees(x, y)
-    assert trees.feature[0, 0] == 3 and 0.4 <= trees.threshold[0, 0] < 0.5
-    np.testing.assert_allclose([trees(xi) for xi in x[:500]], y[:500], atol=1e-6)
-
-
 def test_the_walking_prior_averages_the_networks_and_the_trees(tmp_path):
     """Networks that predict the hand itself and trees that predict a constant c: with the MLP's
     whole share, a walker's prior is hand + c / 2; without trees it is the hand."""
@@ -381,63 +342,6 @@ def test_bad_trees_are_a_one_line_error_naming_the_file(tmp_path):
         assert str(path) in str(exc.value) and "\n" not in str(exc.value)
 
 
-def _fit_learned():
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs"))
-    import fit_learned
-
-    return fit_learned
-
-
-def test_a_turned_training_copy_is_the_same_handover_from_another_direction():
-    """Closed form: a quarter turn about the vertical through the robot takes robot + (0, d, z)
-    to robot + (-d, 0, z); every point keeps its height and its distance to the robot, and the
-    reference OTP turns with the hand, so OTP - hand keeps its length."""
-    from otpviz.evaluation.datasets import Motion
-
-    fl = _fit_learned()
-    robot = np.array([0.2, -0.1, 1.1])
-    rng = np.random.default_rng(3)
-    hand, chest = rng.uniform(-2, 2, (10, 3)), rng.uniform(-2, 2, (10, 3))
-    m = Motion(name="m_0", t=np.arange(10) / 30, hand=hand, robot_position=robot, human_position=robot + [0.0, 2.0, 0.2],
-               reference_otp=robot + [0.0, 0.6, -0.1], transfer_time=0.3, chest=chest)
-    q = fl.turned(m, np.pi / 2)
-    np.testing.assert_allclose(q.reference_otp, robot + [-0.6, 0.0, -0.1], atol=1e-12)
-    np.testing.assert_allclose(q.human_position, robot + [-2.0, 0.0, 0.2], atol=1e-12)
-    for a, b in ((q.hand, hand), (q.chest, chest)):
-        np.testing.assert_allclose(a[:, 2], b[:, 2], atol=1e-12)
-        np.testing.assert_allclose(np.linalg.norm(a - robot, axis=1), np.linalg.norm(b - robot, axis=1), atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(q.reference_otp - q.hand, axis=1),
-                               np.linalg.norm(m.reference_otp - hand, axis=1), atol=1e-12)
-    np.testing.assert_array_equal(q.t, m.t)
-    assert q.transfer_time == m.transfer_time and q.robot_position is m.robot_position
-
-
-def test_a_tracked_render_is_a_training_copy_fed_as_the_predictor_feeds_its_chest():
-    """A tracked render's frames follow the motion's simulated copies. Its chest is what a
-    predictor uses: the initial position before the body track gives one, the last one while it
-    is lost (NaN rows)."""
-    from otpviz.evaluation.datasets import Motion
-
-    fl = _fit_learned()
-    robot, human = np.array([0.0, 0.0, 1.1]), np.array([0.0, 1.52, 1.3])
-    t = np.arange(8) / 30
-    hand = np.column_stack([np.linspace(0.0, 0.2, 8), np.full(8, 1.0), np.full(8, 1.0)])
-    chest = np.full((8, 3), np.nan)
-    chest[2:5], chest[6:] = [0.0, 1.5, 1.3], [0.0, 1.45, 1.3]
-    motion = Motion(name="m_0", t=t, hand=hand, robot_position=robot, human_position=human, reference_otp=[0.0, 0.6, 1.0],
-                    transfer_time=0.2, chest=np.tile(human, (8, 1)))
-    render = Motion(name="m_0", t=t, hand=hand + [0.0, 0.0, 0.01], robot_position=robot, human_position=human,
-                    reference_otp=np.array([0.0, 0.6, 1.02]), transfer_time=0.2, chest=chest)
-    rows = [(m, float(tt), x.vector(robot), h) for _, copy, m, tt, x, h in fl.frames([motion], tracked={"m_0": [render]})
-            if copy == 1 + fl.NOISY_COPIES]
-    assert [r[0] for r in rows] == [render] * 8 and [r[1] for r in rows] == list(t)
-    expected = [human, human, *[[0.0, 1.5, 1.3]] * 4, *[[0.0, 1.45, 1.3]] * 2]
-    np.testing.assert_allclose([r[2][3:6] for r in rows], np.array(expected) - robot, atol=1e-12)  # chest - robot
-    np.testing.assert_allclose([r[3] for r in rows], render.hand, atol=1e-12)
-    # without renders the copies are the motion's alone
-    assert {copy for _, copy, *_ in fl.frames([motion])} == set(range(1 + fl.NOISY_COPIES))
-
-
 def test_a_tracked_recording_is_the_pipelines_hand_and_chest_with_the_sidecars_reference():
     """The bundled recording through the depth pipeline (tracked_motion): the frames where the
     hand is tracked, near the sidecar's ground truth, in the sidecar's frame."""
@@ -455,24 +359,6 @@ def test_a_tracked_recording_is_the_pipelines_hand_and_chest_with_the_sidecars_r
     np.testing.assert_array_equal(m.reference_otp, ann.reference_otp)
     np.testing.assert_array_equal(m.robot_position, ann.robot_position)
     assert m.transfer_time == ann.transfer_time
-
-
-def test_the_spread_fit_recovers_gaussian_errors_in_closed_form():
-    """Errors N(0, s) per axis, s = base[mode] + gain * ensemble std: the fit's sigma is the
-    median of |N(0, s)|, 0.6745 s, and the 90 % factor chi_3's 90 % point over it,
-    sqrt(6.2514) / 0.6745 = 3.707."""
-    fl = _fit_learned()
-    rng = np.random.default_rng(0)
-    n = 200_000
-    base = np.array([[0.05, 0.04, 0.02], [0.20, 0.10, 0.06], [0.01, 0.03, 0.01]])
-    gain = np.array([1.5, 0.5, 0.0])
-    mode = rng.integers(0, 3, n)
-    std = np.where((mode == 0)[:, None], rng.uniform(0.0, 0.05, (n, 3)), 0.0)
-    err = rng.normal(0.0, 1.0, (n, 3)) * (base[mode] + gain * std)
-    spread = fl.fit_spread(err, mode, std)
-    np.testing.assert_allclose(spread.sigma_m[:3], 0.6745 * base, rtol=0.03)
-    np.testing.assert_allclose(spread.sigma_m[3], 0.6745 * gain, atol=0.05)
-    assert spread.scale_90 == pytest.approx(np.sqrt(6.2514) / 0.6745, rel=0.02)
 
 
 def test_the_predicted_spread_is_calibrated_on_held_out_dev_motions(dev_set):

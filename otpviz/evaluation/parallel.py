@@ -82,10 +82,30 @@ def connect(scheduler: str):
     """A Dask client of the scheduler at ``scheduler``; SchedulerError (one line) if none answers."""
     from dask.distributed import Client
 
+    _probe(scheduler)
     try:
         return Client(scheduler, timeout="10s")
     except (OSError, ValueError, TypeError) as exc:
         raise SchedulerError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+
+
+def _probe(scheduler: str) -> None:
+    """SchedulerError at once if nothing listens at a ``tcp://host:port`` address: Dask would retry
+    a refused connection until its 10 s timeout."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        url = urlsplit(scheduler)
+        host, port = url.hostname, url.port
+    except ValueError as exc:  # a port out of range
+        raise SchedulerError(f"--scheduler {scheduler}: not an address ({exc})") from None
+    if url.scheme != "tcp" or host is None or port is None:
+        return
+    try:
+        socket.create_connection((host, port), timeout=5).close()
+    except OSError as exc:
+        raise SchedulerError(f"--scheduler {scheduler}: cannot connect ({exc.strerror or exc})") from None
 
 
 def _serial(fn, items, names, on_done):

@@ -195,7 +195,7 @@ def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Non
 def tracked_motion(path: Path) -> Motion:
     """A recording as the depth pipeline gives it to a predictor: the tracked hand and the body
     tracker's chest (robot frame; NaN while the body is lost) at every frame where the hand is
-    tracked, with the sidecar's robot, human and reference OTP (docs/fit_learned.py trains on
+    tracked, with the sidecar's robot, human and reference OTP (otpviz fit trains on
     these). One task of a batch."""
     ann = read_annotation(path)
     sink = EvalSink([PredictorConfig().name], transfer_time=ann.transfer_time)

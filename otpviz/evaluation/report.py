@@ -57,7 +57,7 @@ def format_table(result: EvalResult) -> str:
     for n, names in by_count.items():  # one line for configurations fitted on the same motions
         lines.append(f"{', '.join(names)}: fitted on {n} of these {result.n_motions} (by name), so "
                      f"{'its' if len(names) == 1 else 'their'} figures are optimistic; "
-                     "docs/eval_renders_cv.py scores learned on renders with models that did not see them")
+                     "scripts/eval_renders_cv.py scores learned on renders with models that did not see them")
     lines += _truth_replay_lines(result)
     tr = result.tracking
     if tr is not None:
@@ -124,6 +124,42 @@ def _truth_replay_lines(result: EvalResult) -> list[str]:
     for config, name, values in rows:
         lines.append(f"  {config:{cw}}  {name:{width}}  " + "  ".join(f"{v:>{len(h)}}" for v, (h, _) in zip(values, REPLAY_COLUMNS)))
     return lines
+
+
+def format_markdown(result: EvalResult, command: str) -> str:
+    """The eval's figures as Markdown tables (for docs/results.md): one row per configuration,
+    headed by the ``command`` that produced them, so every figure in the docs names its source."""
+    summary = result.to_json()["configs"]
+    pct = lambda v: _pct(v).strip()  # noqa: E731
+    lines = [f"`{command}`: {result.n_motions} motions ({result.n_skipped} skipped as invalid); % of motions, "
+             "convergence as the median % of the movement (never = 100).", "",
+             "| config | coarse box | end 10 / 15 cm | 0.2 s before 10 / 15 cm | 0.5 s before 10 / 15 cm "
+             "| converged into 15 cm | ended on time / early / late / never | 90 % region holds the OTP | fitted on |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, s in summary.items():
+        lead, et = s["lead"], s["end_timing"]
+        region = "" if s["spread_coverage_90"] is None else f"{100 * s['spread_coverage_90']:.1f} % of frames"
+        lines.append(f"| `{name}` | {pct(s['coarse_box']['all'])} | {pct(s['end_10cm'])} / {pct(s['end_15cm'])} "
+                     f"| {pct(lead['0.2']['in_10cm'])} / {pct(lead['0.2']['in_15cm'])} "
+                     f"| {pct(lead['0.5']['in_10cm'])} / {pct(lead['0.5']['in_15cm'])} | {pct(s['convergence_15cm_median'])} "
+                     f"| {pct(et['on_time'])} / {pct(et['early'])} / {pct(et['late'])} / {pct(et['never'])} | {region} "
+                     f"| {result.trained_on.get(name, 0) or ''} |")
+    rows = truth_replay_rows(result)
+    if rows:
+        lines += ["", "Where the chain loses: each configuration replayed with the recordings' ground truth in place of the "
+                  "trackers' output.", "",
+                  "| config | inputs | " + " | ".join(h for h, _ in REPLAY_COLUMNS) + " |",
+                  "|---|---|" + "---|" * len(REPLAY_COLUMNS)]
+        lines += [f"| `{c}` | {inputs} | " + " | ".join(values) + " |" for c, inputs, values in rows]
+    tr = result.tracking
+    if tr is not None:
+        lines += ["", f"Tracking: {tr['frames']} frames, {tr['lost_frames']} lost; hand error median "
+                      f"{100 * tr['error_median_m']:.1f} cm, p95 {100 * tr['error_p95_m']:.1f} cm; delay median "
+                      f"{tr['delay_ms_median']:.2f} ms."]
+        if tr.get("reach_error_median_m") is not None:
+            lines[-1] += (f" Last second before the transfer: error median {100 * tr['reach_error_median_m']:.1f} cm, "
+                          f"p95 {100 * tr['reach_error_p95_m']:.1f} cm.")
+    return "\n".join(lines) + "\n"
 
 
 CSV_FIELDS = [

@@ -141,7 +141,7 @@ def make_predictor(config, robot_position, human_position):
 def trained_motions(config) -> frozenset[str]:
     """The motions, by name, whose files fitted this configuration: scores on them are optimistic.
     ``learned``'s weights list theirs in their provenance; ``extended``'s linear prior (half of
-    ``learned``'s) was fitted on the same dev motions 0-249 (docs/fit_extended.py); the paper's
+    ``learned``'s) was fitted on the same dev motions 0-249 (scripts/fit_extended.py); the paper's
     configurations fit nothing."""
     files: set[Path] = set()
     if isinstance(config, LearnedConfig):

@@ -18,7 +18,7 @@ to the moving body (the human's chest):
   (tracking snaps of 0.25-0.57 m in 2-3 frames are in the data).
 
 Causal, no training at run time. The constants below were fitted on dev motions 0-249 of the
-dynamic-handover dataset (``../shared/datasets/dynamic-handover/dev``; ``docs/fit_extended.py``
+dynamic-handover dataset (``../shared/datasets/dynamic-handover/dev``; ``scripts/fit_extended.py``
 refits them); 250-299 were held out. Robot frame, meters and seconds throughout.
 """
 
@@ -36,7 +36,7 @@ from otpviz.prediction.otp import body_point, check_observation, held_step
 from otpviz.types import Event, Phase, PredictionStep
 
 
-#: fitted by docs/fit_extended.py on dev motions 0-249; rows: the features of walking_features
+#: fitted by scripts/fit_extended.py on dev motions 0-249; rows: the features of walking_features
 WALKING_WEIGHTS: tuple = (
     (0.1162, 0.4423, 0.0674),
     (0.1754, 0.0941, -0.0569),

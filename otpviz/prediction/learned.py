@@ -10,7 +10,7 @@ a second MLP on the same features says the transfer is due (its time-to-transfer
 cross-validation.
 
 Inference is numpy only; the weights are package data in ``.npz`` (no pickle), written with their
-provenance by ``docs/fit_learned.py``. Robot frame, meters and seconds throughout.
+provenance by ``otpviz fit`` (otpviz/training). Robot frame, meters and seconds throughout.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from otpviz.kinematics import least_squares_velocity, limit_speed
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
 from otpviz.types import Event, Phase, PredictionStep
 
-#: the shipped weights (docs/fit_learned.py writes them)
+#: the shipped weights (otpviz fit writes them)
 LEARNED_WEIGHTS = Path(__file__).with_name("learned_weights.npz")
 #: the hand - chest offset is also taken relative to where it was this long ago (s)
 FEATURE_LAGS_S = (0.1, 0.2, 0.3, 0.5)
@@ -320,7 +320,7 @@ class LearnedPredictor(ExtendedPredictor):
         self.mlp, self.spread_model, self.time_to_transfer, self.trees = _load_file(weights)
         self.features = ReachFeatures(config.max_hand_speed_mps, config.max_rejected)
         #: what the latest step's spread was computed from: (mode, the walking prior's ensemble
-        #: std in m); docs/fit_learned.py fits the spread model on these
+        #: std in m); otpviz fit fits the spread model on these
         self.spread_inputs: tuple[int, np.ndarray] = (STANDING, np.zeros(3))
         self._ensemble_std: np.ndarray | None = None
         self._x: np.ndarray | None = None  # this step's features, once the walking prior computed them

@@ -1,18 +1,18 @@
 """``learned`` end to end on renders of dev motions, each scored by models that never saw it.
 
-    .venv/bin/python docs/eval_renders_cv.py RENDERS_DIR [RENDERS_DIR ...] [--dataset DIR]
+    .venv/bin/python scripts/eval_renders_cv.py RENDERS_DIR [RENDERS_DIR ...] [--dataset DIR]
 
-The shipped models (networks and trees) trained on the files of dev 0-249, so ``otpviz eval`` on
-renders of those motions (``otpviz synth --motion ..._skeleton.npz``) scores them on motions whose
-clean version they fitted. Here each render of 0-249 goes through the cross-validation fold of
-docs/fit_learned.py that left its motion out (that fold's networks, trees, linear prior and the
-spread fitted across the folds), and each render of 250-299 through the shipped weights. Prints
-the issue's lines (fit_learned.headline, in %) for 0-249, 250-299 and all, per directory.
+The shipped models trained on the files of dev 0-249, so ``otpviz eval`` on renders of those
+motions (``otpviz synth --motion ..._skeleton.npz``) scores them on motions whose clean version
+they fitted. Here each render of 0-249 goes through the cross-validation fold of ``otpviz fit``
+that left its motion out (that fold's networks, trees, linear prior and the spread fitted across
+the folds), and each render of 250-299 through the shipped weights. Prints the key figures (in %)
+for 0-249, 250-299 and all, per directory.
 
-Trains the folds first, as fit_learned does, on the files and on renders of fit_learned's
-RENDER_SEEDS (about 15 minutes), then tracks every recording (about 90 s for 291 renders at
+Trains the folds first, as ``otpviz fit DEV --hold-out 50`` does, on the files and on renders of
+its render seeds (about 15 minutes), then tracks every recording (about 90 s for 291 renders at
 424x240). A fold's models saw renders of the other folds' motions only, so renders of any seed
-are fair to score. docs/learned.md ("End to end") has the figures.
+are fair to score.
 """
 
 from __future__ import annotations
@@ -21,16 +21,17 @@ import argparse
 import tempfile
 from pathlib import Path
 
-import fit_learned as fl
 from otpviz.evaluation.recordings import evaluate_recordings, find_recordings
 from otpviz.prediction.learned import LearnedConfig
+from otpviz.training.fit import FitSettings, cross_validation, headline, split, tracked_renders
 
 DEV = Path(__file__).resolve().parents[2] / "shared/datasets/dynamic-handover/dev"
+SHIPPED = FitSettings(hold_out=50)  # how the shipped weights were fitted (docs/results.md)
 
 
 def scores_by_fold(recordings: list[Path], folds: list[tuple[LearnedConfig, list]]) -> tuple[list, list]:
-    """(scores of the renders of 0-249, each by its fold; scores of the others, by the shipped
-    weights). A render is matched to its motion by name (``motion_normal_12.db3``)."""
+    """(scores of the renders of trained-on motions, each by its fold; scores of the others, by the
+    shipped weights). A render is matched to its motion by name (``motion_normal_12.db3``)."""
     fold_of = {m.name: k for k, (_, ms) in enumerate(folds) for m in ms}
     trained, held = [], []
     for k, (cfg, _) in enumerate(folds):
@@ -50,14 +51,14 @@ def main() -> None:
     ap.add_argument("--dataset", type=Path, default=DEV, help="the dev folder the models train on")
     args = ap.parse_args()
     render_sets = [(d, find_recordings([d])) for d in args.renders]  # a bad directory fails before the training
-    dev, _ = fl.dev_split(args.dataset)
-    print(f"training the {fl.FOLDS} folds on {len(dev)} motions", flush=True)
+    data = split([args.dataset], SHIPPED.hold_out)
+    print(f"training the {SHIPPED.folds} folds on {len(data.train)} motions", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        folds, _ = fl.cross_validation(dev, Path(tmp), fl.tracked_renders(args.dataset, {m.name for m in dev}))
+        folds, _ = cross_validation(data, SHIPPED, Path(tmp), tracked_renders(data))
         for directory, recordings in render_sets:
             trained, held = scores_by_fold(recordings, folds)
-            for label, s in (("0-249, by fold", trained), ("250-299, shipped", held), ("all", trained + held)):
-                print(f"{directory} {label} ({len(s)} renders): {fl.headline(s) if s else '-'}", flush=True)
+            for label, s in (("trained-on, by fold", trained), ("held out, shipped", held), ("all", trained + held)):
+                print(f"{directory} {label} ({len(s)} renders): {headline(s) if s else '-'}", flush=True)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 recording, open it in the headless native viewer, set the frame, save a screenshot; then the same
 for the eval dashboard of the dev motions (``eval --rrd``), when the dev set is beside the project.
 
-    .venv/bin/python docs/screenshots.py
+    .venv/bin/python scripts/screenshots.py
 """
 
 import os
