@@ -241,6 +241,53 @@ def long_export_figures(workdir: Path) -> dict[str, float]:
     return out
 
 
+#: the modes ``otpviz live --playback`` is measured at, 90 fps (a D435's fastest)
+LIVE_MODES, LIVE_FPS = ((424, 240), (640, 480), (848, 480)), 90
+
+
+def live_figures(workdir: Path) -> dict[str, float]:
+    """``otpviz live --playback`` as a user runs it, every configuration, the sink writing an
+    .rrd: a 5.4 s handover rendered at LIVE_FPS, played as a camera at each of LIVE_MODES. Read
+    back from the .rrd: the share of the recording's frames tracked and logged (hand, OTPs,
+    states), the share logged with their depth image, and the delay from a frame's arrival to
+    its observation (median, p95, ms)."""
+    from otpviz.geometry import Intrinsics
+    from otpviz.sources.synthetic import scenario_motion, write_recording
+
+    out: dict[str, float] = {}
+    m = scenario_motion(EXPORT_SCENARIO, float(LIVE_FPS), 0)
+    for w, h in LIVE_MODES:
+        rec, rrd = workdir / f"live_{w}x{h}.db3", workdir / f"live_{w}x{h}.rrd"
+        write_recording(m, rec, Intrinsics.d435_depth(w, h), LIVE_FPS, seed=0)
+        cmd = [sys.executable, "-m", "otpviz", "live", "--playback", str(rec), "-c", "all", "--save", str(rrd)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, CI="1"))
+        if proc.returncode != 0:
+            raise RuntimeError(f"otpviz live --playback failed: {proc.stderr.strip().splitlines()[-1:]}")
+        rows = _rows_by_entity(rrd, ("/world/hand/position", "/world/camera/depth", "/plots/delay_ms"))
+        delays = np.array([v for v in rows["/plots/delay_ms"]])
+        key = f"live_{w}x{h}_{LIVE_FPS}fps"
+        out[f"{key}_tracked_share"] = len(rows["/world/hand/position"]) / len(m.t)
+        out[f"{key}_depth_logged_share"] = len(rows["/world/camera/depth"]) / len(m.t)
+        out[f"{key}_delay_ms_median"] = float(np.median(delays))
+        out[f"{key}_delay_ms_p95"] = float(np.percentile(delays, 95))
+    return out
+
+
+def _rows_by_entity(rrd: Path, entities) -> dict[str, list]:
+    """Each entity's per-frame rows in an .rrd (delay_ms: its scalar values)."""
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, list] = {e: [] for e in entities}
+    for chunk in RrdReader(str(rrd)).stream():
+        if chunk.entity_path in rows and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            if chunk.entity_path == "/plots/delay_ms":
+                rows[chunk.entity_path] += [v[0] for v in batch.column("Scalars:scalars").to_pylist()]
+            else:
+                rows[chunk.entity_path] += batch.column("frame").to_pylist()
+    return rows
+
+
 def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, float]:
     motions, label = bench_motions(dataset)
     if dataset is None or not dataset.is_dir():
@@ -296,6 +343,13 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
              f"{out['export_mb_per_s_424x240_paper']:.1f} MB/s; 640x480 every config {out['export_x_realtime_640x480_all']:.1f}x "
              f"({out['export_x_realtime_640x480_all_no_startup']:.1f}x), {out['export_mb_per_s_640x480_all']:.1f} MB/s"
              "   (targets >= 4x, <= 1.0 MB/s; >= 2x, <= 2.5 MB/s)")
+        out.update(live_figures(Path(tmp)))
+        echo(f"otpviz live --playback of the {EXPORT_SCENARIO!r} handover at {LIVE_FPS} fps, every config, into an .rrd:")
+        for w, h in LIVE_MODES:
+            key = f"live_{w}x{h}_{LIVE_FPS}fps"
+            echo(f"  {w}x{h}: {100 * out[f'{key}_tracked_share']:.1f} % of frames tracked and logged, "
+                 f"{100 * out[f'{key}_depth_logged_share']:.1f} % with depth, delay median {out[f'{key}_delay_ms_median']:.1f} ms, "
+                 f"p95 {out[f'{key}_delay_ms_p95']:.1f} ms   (targets >= 99 %, >= 33 %, p95 <= 11 ms)")
     return out
 
 

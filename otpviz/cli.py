@@ -17,7 +17,7 @@ from otpviz import DEV_SET, __version__
 from otpviz.cliapp import app, command, report_failures, write_output
 from otpviz.outputs import check_outputs
 from otpviz.validate import (
-    UserError, check_fps, check_hand, check_suffix, check_window, check_workers, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
+    UserError, check_fps, check_hand, check_memory_limit, check_suffix, check_window, check_workers, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
     parse_vec3, plural, recording_arg,
 )
 
@@ -66,44 +66,67 @@ def replay_cmd(
     src = recording_arg(recording)
     check_rrd(save, "--save", [src, sidecar_path(src)], force)
     check_viewer(web, save)
-    view(lambda rec: process_recording(src, rec, configs, realtime=realtime), configs, web, save, src.stem, typer.echo)
+    view(lambda rec: process_recording(src, rec, configs, realtime=realtime), configs, web, save, src.stem, typer.echo,
+         live=realtime)
 
 
 @command("live")
 def live_cmd(
     config: ConfigOpt = None,
+    playback: Annotated[Optional[Path], typer.Option(
+        "--playback", metavar="REC", help="Play this recording (.db3 or .bag) as a camera, on its own clock: frames the "
+        "session cannot take in time are lost, as on a D435. Checks that this machine keeps up, without a camera.")] = None,
     record: Annotated[Optional[Path], typer.Option("--record", metavar="F.db3", help="Also record the camera to this .db3.")] = None,
     web: WebOpt = False,
     save: SaveOpt = None,
-    camera: CameraOpt = "0,0,1.1",
-    tilt: TiltOpt = 10.0,
+    camera: Annotated[Optional[str], typer.Option(
+        metavar="X,Y,Z", help="Camera position in the robot frame (m). Default: a --playback recording's sidecar, "
+        "else 0,0,1.1.")] = None,
+    tilt: Annotated[Optional[float], typer.Option(
+        metavar="DEG", help="Camera tilt down, degrees in (-90, 90). Default: the sidecar's, else 10.")] = None,
     init_pixel: Annotated[Optional[str], typer.Option("--init-pixel", metavar="U,V", help="Start tracking at this depth pixel.")] = None,
     hand: HandOpt = "right",
-    resolution: ResolutionOpt = "640x480",
+    resolution: Annotated[Optional[str], typer.Option(
+        metavar="WxH", help="Depth resolution (a D435 mode). Default: 848x480 where the camera offers it, else 640x480.")] = None,
     fps: RateOpt = 30,
+    memory_limit: Annotated[str, typer.Option(
+        "--memory-limit", metavar="SIZE", help="The viewer's memory limit (rerun's --memory-limit): past it the viewer "
+        "drops the oldest data, so an hour of live stays bounded.")] = "2GB",
     force: ForceOpt = False,
 ) -> None:
-    """View a live D435: tracker and predictors, in the Rerun viewer."""
+    """View a live D435 (or a recording played as one): tracker and predictors, in the Rerun viewer.
+    Every frame the camera delivers is tracked; when the viewer falls behind, depth, color and
+    point clouds are thinned, never the hand, the OTPs or the states."""
     from otpviz.prediction.configs import resolve_configs
+    from otpviz.sources.annotations import sidecar_path
     from otpviz.sources.realsense import LiveConfig, LiveSource
     from otpviz.tracking.init import PixelInitializer
-    from otpviz.viz.app import process_camera, view
+    from otpviz.viz.app import optional_annotation, process_camera, view
 
     configs = resolve_configs(config)
     if record is not None and record.suffix != ".db3":
         raise UserError(f"{record}: --record writes a .db3 file")
-    check_outputs([record], (), force)
-    check_rrd(save, "--save", [record], force)
-    w, h = parse_resolution(resolution)
+    inputs = [] if playback is None else [playback, sidecar_path(playback)]
+    check_outputs([record], inputs, force)
+    check_rrd(save, "--save", [record, *inputs], force)
+    modes = [parse_resolution(resolution)] if resolution is not None else [(848, 480), (640, 480)]
     check_fps(fps)
-    mount = parse_mount(camera, tilt)
+    check_memory_limit(memory_limit)
+    annotation = None if playback is None else optional_annotation(recording_arg(playback))
+    mount = None
+    if camera is not None or tilt is not None or annotation is None:
+        mount = parse_mount(camera or "0,0,1.1", 10.0 if tilt is None else tilt)
     check_hand(hand)
     initializer = None if init_pixel is None else PixelInitializer(*parse_pixel(init_pixel))
     check_viewer(web, save)
 
     # the camera opens first, so "no camera" is said before any viewer starts
-    with LiveSource(LiveConfig(width=w, height=h, fps=fps, record_to=record)) as cam:
-        view(lambda rec: process_camera(cam, rec, configs, mount, initializer, hand), configs, web, save, "live", typer.echo)
+    with LiveSource(LiveConfig(modes=tuple(modes), fps=fps, record_to=record, playback=playback)) as cam:
+        view(lambda rec: process_camera(cam, rec, configs, mount, initializer, hand, annotation), configs, web, save,
+             "live", typer.echo, memory_limit=memory_limit, live=True)
+    if cam.lost:
+        typer.echo(f"otpviz: warning: {cam.lost} of {cam.lost + cam.tracked} camera frames were lost before tracking "
+                   "(this machine did not keep up)", err=True)
 
 
 @command("export")
@@ -315,8 +338,8 @@ def record_cmd(
         raise UserError(f"--seconds must be in (0, 3600], got {seconds}")
     check_fps(fps)
     check_outputs([out], (), force)
-    w, h = parse_resolution(resolution)
-    n = record_camera(LiveConfig(width=w, height=h, fps=fps, color=color, align_color=False, record_to=out), seconds)
+    n = record_camera(LiveConfig(modes=(parse_resolution(resolution),), fps=fps, color=color, record_to=out),
+                      seconds)
     typer.echo(f"wrote {out} ({n} frames)")
 
 
@@ -376,7 +399,7 @@ def synth_motions_cmd(
 @command("fit")
 def fit_cmd(
     data: Annotated[list[Path], typer.Argument(
-        metavar="DATA...", help="Motion folders or CSVs in the dataset format (each with its _chest.csv; "
+        metavar="DATA", help="Motion folders or CSVs in the dataset format (each with its _chest.csv; "
         "its _skeleton.npz too, for --renders).")],
     out: Annotated[Path, typer.Option("--out", "-o", metavar="W.npz", help="The weights file to write.")],
     renders: Annotated[bool, typer.Option(

@@ -83,6 +83,8 @@ class Frame:
     color: np.ndarray | None = None  # (H, W, 3) uint8 RGB
     color_intrinsics: "Intrinsics | None" = None
     depth_to_color: np.ndarray | None = None  # 4x4, camera frame of depth to that of color
+    #: frames the camera sent since the previous one that never reached otpviz (live sources)
+    lost_before: int = 0
 
 
 class TrackStatus(str, Enum):

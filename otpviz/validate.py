@@ -122,3 +122,12 @@ def check_suffix(path: Path | None, suffix: str, option: str) -> Path | None:
     if path is not None and path.suffix != suffix:
         raise UserError(f"{path}: {option} writes a {suffix} file")
     return path
+
+
+def check_memory_limit(text: str) -> str:
+    """A size as the rerun viewer takes it: 2GB, 500MB, 50%."""
+    import re
+
+    if not re.fullmatch(r"\d+(\.\d+)?\s*(B|kB|KB|MB|GB|TB|KiB|MiB|GiB|TiB|%)", text):
+        raise UserError(f"--memory-limit {text!r}: give a size such as 2GB, 500MB or 50% (of the machine's memory)")
+    return text

@@ -99,8 +99,8 @@ SUBSET, REPLAYED = range(30), range(250, 260)
 #: 1 or 2 OpenBLAS threads: 0 (bit for bit); OPENBLAS_CORETYPE=Sandybridge or Prescott against the
 #: auto-detected kernels: 1.25 mm (the networks agree to 1e-12, but features that differ in the
 #: last bit move a sample across a tree's quantile edge, and a tree splits elsewhere); a clean
-#: Debian 12: see CHANGELOG.md. Real changes: one epoch more, 17 mm; another seed, 138 mm. 5 mm is
-#: four times the noise and a third of the smallest real change.
+#: Debian 12 (fresh_machine.sh, the same CPU): 0. Real changes: one epoch more, 17 mm; another
+#: seed, 138 mm. 5 mm is four times the noise and a third of the smallest real change.
 TOLERANCE_M = 0.005
 
 

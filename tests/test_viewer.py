@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 from conftest import BUNDLED, ENV, _free_port, _otpviz as otpviz, wait_until
+from rrd_read import chunks_by_path, column
 
 pytestmark = pytest.mark.slow
 GREEN, RED = np.array([40, 200, 70]), np.array([230, 50, 40])
@@ -39,34 +40,8 @@ def export_rrd(tmp_path_factory):
     return out
 
 
-def chunks_by_path(path):
-    from rerun.chunk import RrdReader
-
-    out = {}
-    for c in RrdReader(str(path)).stream():
-        out.setdefault(c.entity_path, []).append(c)
-    return out
-
-
 def rows(chunks):
     return sum(c.num_rows for c in chunks if not c.is_static)
-
-
-def column(chunks, name, index="frame"):
-    """(the index, the values) of component ``name`` in time order; ``sensor_time`` in s."""
-    import pyarrow as pa
-
-    values, times = [], []
-    for c in chunks:
-        if c.is_static:
-            continue
-        b = c.to_record_batch()
-        if name in b.schema.names:
-            at = b.column(index)
-            times += (np.asarray(at.cast(pa.int64())) * 1e-9).tolist() if pa.types.is_duration(at.type) else at.to_pylist()
-            values += b.column(name).to_pylist()
-    order = np.argsort(times)
-    return np.array(times)[order], [values[k] for k in order]
 
 
 def view_names(path) -> list[str]:
@@ -407,10 +382,10 @@ def test_eval_dashboard(tmp_path, otpviz):
     chunks = chunks_by_path(tmp_path / "r.rrd")
     (doc,) = chunks["/tracking"]
     assert "error_median_m" in str(doc.to_record_batch().to_pylist()) and BUNDLED.stem in str(doc.to_record_batch().to_pylist())
-    # and where the chain loses: its sidecar has the true hand at every frame, not the chest
+    # and where the chain loses: its sidecar has the true hand and chest at every frame
     (doc,) = chunks["/replays"]
     text = str(doc.to_record_batch().to_pylist())
-    assert "| paper | end to end |" in text and "| paper | true hand |" in text and "true chest" not in text
+    assert all(f"| paper | {inputs} |" in text for inputs in ("end to end", "true hand", "true chest", "true hand and chest"))
     assert "paper, true hand" in str([c.to_record_batch().column("TextDocument:text").to_pylist() for c in chunks["/motion/figures"]])
 
 

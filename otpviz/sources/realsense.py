@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import logging
 import queue
+import struct
 import threading
 import time
 from collections import deque
 from collections.abc import Iterator
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,12 +100,7 @@ class RecordingSource:
 
     def __enter__(self) -> RecordingSource:
         rs = _rs()
-        if self.path.suffix not in RECORDING_SUFFIXES:
-            raise SourceError(f"{self.path}: not a RealSense recording (expected .db3 or .bag)")
-        if not self.path.is_file():
-            raise SourceError(f"{self.path}: no such file")
-        if self.path.stat().st_size == 0:
-            raise SourceError(f"{self.path}: empty file")
+        check_recording_file(self.path)
         try:
             device = rs.context().load_device(str(self.path))
         except RuntimeError as exc:
@@ -233,85 +230,208 @@ class RecordingSource:
 
 @dataclass(frozen=True)
 class LiveConfig:
-    width: int = 640
-    height: int = 480
+    #: depth (and color) resolutions to ask the camera for, the first it offers at ``fps``
+    modes: tuple[tuple[int, int], ...] = ((640, 480),)
     fps: int = 30
     color: bool = True
-    align_color: bool = True  # color resampled onto the depth image (one pixel grid)
-    record_to: Path | None = None  # also write a .db3 with the SDK's recorder
+    record_to: Path | None = None  # also write what the camera delivers to this .db3
+    #: a recording played as a camera: librealsense's real-time playback hands its frames over on
+    #: the recording's clock and drops them when the consumer is slow, as a D435 does
+    playback: Path | None = None
+    #: frames the reader holds while the session is busy (a burst): 1 s at 90 fps
+    queue_frames: int = 90
+
+
+#: how long the session waits for a frame before it gives up on the camera (s), in waits of WAIT_S
+FRAME_TIMEOUT_S, WAIT_S = 5.0, 0.1
 
 
 class LiveSource:
-    """A connected D435 through ``rs.pipeline``."""
+    """A connected D435 through ``rs.pipeline``, or a recording played as one (``playback``).
+
+    librealsense hands every frame to a callback as it arrives (from its own thread), which
+    copies it into a queue of up to ``queue_frames``: a session that is busy for a while loses
+    nothing, and one that falls further behind loses the newest frames, as a camera would.
+    Frames the camera sent that never reached the session (the queue full, or a gap in the frame
+    numbers) are counted in the next frame's ``lost_before`` and in ``lost``."""
 
     def __init__(self, config: LiveConfig = LiveConfig()) -> None:
         self.config = config
         self._pipeline = None
+        self._playback = None
+        self._writer = None
         self.intrinsics: Intrinsics | None = None
+        self.color_intrinsics: Intrinsics | None = None
+        self.depth_to_color: np.ndarray | None = None  # 4x4, depth camera frame to color camera frame (m)
         self.depth_scale: float | None = None
+        self.fps: float | None = None
         self.device_name = ""
+        self.delivered = 0  # frames librealsense handed over
+        self.tracked = 0  # frames handed to the session
+        self.lost = 0  # frames the camera sent that never reached the session
 
     def __enter__(self) -> LiveSource:
         rs = _rs()
         ctx = rs.context()
-        devices = ctx.query_devices()
-        if len(devices) == 0:
-            raise SourceError("no RealSense camera connected (is it plugged into a USB 3 port?)")
         cfg = self.config
-        rc = rs.config()
-        rc.enable_stream(rs.stream.depth, cfg.width, cfg.height, rs.format.z16, cfg.fps)
-        if cfg.color:
-            rc.enable_stream(rs.stream.color, cfg.width, cfg.height, rs.format.rgb8, cfg.fps)
-        if cfg.record_to is not None:
-            rc.enable_record_to_file(str(cfg.record_to))
         pipeline = rs.pipeline(ctx)
-        if not rc.can_resolve(rs.pipeline_wrapper(pipeline)):
-            raise SourceError(
-                f"{_device_name(devices[0])}: mode depth {cfg.width}x{cfg.height}@{cfg.fps}"
-                f"{' + color' if cfg.color else ''} is not supported"
-            )
+        if cfg.playback is not None:
+            check_recording_file(cfg.playback)
+            rc = rs.config()
+            rc.enable_device_from_file(str(cfg.playback), repeat_playback=False)
+            if not cfg.color:
+                rc.disable_stream(rs.stream.color)
+            name = f"{cfg.playback.name} (played as a camera)"
+            try:
+                resolved = rc.resolve(rs.pipeline_wrapper(pipeline))
+            except RuntimeError as exc:
+                raise SourceError(f"{cfg.playback}: cannot be played ({_first_line(exc)})") from None
+            # paused until the pipeline runs: a playback started by the pipeline itself drops its
+            # first frame now and then (1 start in 12 here)
+            resolved.get_device().as_playback().pause()
+        else:
+            devices = ctx.query_devices()
+            if len(devices) == 0:
+                raise SourceError("no RealSense camera connected (is it plugged into a USB 3 port?)")
+            name = _device_name(devices[0])
+            rc, resolved = self._camera_config(rs, pipeline, name)
+        streams = resolved.get_streams()
+        depth = next((s for s in streams if s.stream_type() == rs.stream.depth), None)
+        if depth is None:
+            raise SourceError(f"{cfg.playback or name}: no depth stream")
+        if depth.format() != rs.format.z16:
+            raise SourceError(f"{cfg.playback or name}: depth stream is {depth.format()}, expected z16")
+        color = next((s for s in streams if s.stream_type() == rs.stream.color), None) if cfg.color else None
+        if color is not None and color.format() not in (rs.format.rgb8, rs.format.bgr8):
+            color = None  # a recording's YUYV or raw color: left out, as RecordingSource does
+        self._bgr = color is not None and color.format() == rs.format.bgr8
+        has_color = color is not None
+        self.intrinsics = Intrinsics.from_rs(depth.as_video_stream_profile().get_intrinsics())
+        # color as the camera gives it, with its own camera: resampling it onto the depth image
+        # (rs.align) costs milliseconds a frame that the tracker, which never looks at color, would pay
+        self.color_intrinsics = Intrinsics.from_rs(color.as_video_stream_profile().get_intrinsics()) if has_color else None
+        self.depth_to_color = _extrinsics_matrix(depth.get_extrinsics_to(color)) if has_color else None
+        self.fps = float(depth.fps())
+        sensor = resolved.get_device().first_depth_sensor()
+        self.depth_scale = float(sensor.get_option(rs.option.depth_units)) if sensor.supports(rs.option.depth_units) \
+            else float(sensor.get_depth_scale())
+        self.device_name = name if cfg.playback is not None else _device_name(resolved.get_device())
+        if cfg.playback is not None and cfg.record_to is not None:  # librealsense cannot record a playback
+            self._writer = RecordingWriter(cfg.record_to, self.intrinsics, round(self.fps), self.depth_scale, color=has_color,
+                                           color_intrinsics=self.color_intrinsics, depth_to_color=self.depth_to_color).__enter__()
+        self._frames: queue.Queue = queue.Queue(maxsize=cfg.queue_frames)
+        self._dropped = 0  # frames lost to a full queue since the last one queued
+        self._last_number: int | None = None
+        self._error: BaseException | None = None
         try:
-            profile = pipeline.start(rc)
+            profile = pipeline.start(rc, self._on_frames)
         except RuntimeError as exc:
-            raise SourceError(f"{_device_name(devices[0])}: cannot start streaming ({_first_line(exc)})") from None
+            self.__exit__(None, None, None)  # the --record file, if any
+            what = f"{cfg.playback}: cannot be played" if cfg.playback is not None else f"{name}: cannot start streaming"
+            raise SourceError(f"{what} ({_first_line(exc)})") from None
         self._pipeline = pipeline
-        self._align = rs.align(rs.stream.depth) if cfg.color and cfg.align_color else None
-        depth_profile = profile.get_stream(rs.stream.depth).as_video_stream_profile()
-        self.intrinsics = Intrinsics.from_rs(depth_profile.get_intrinsics())
-        self.depth_scale = float(profile.get_device().first_depth_sensor().get_depth_scale())
-        self.device_name = _device_name(profile.get_device())
+        if cfg.playback is not None:
+            self._playback = profile.get_device().as_playback()
+            self._playback.set_real_time(True)
+            self._playback.resume()
         return self
 
-    def __iter__(self) -> Iterator[Frame]:
-        while self._pipeline is not None:
-            frames = self._pipeline.wait_for_frames(5000)
+    def _camera_config(self, rs, pipeline, name: str):
+        """(config, resolved profile) of the first of the config's modes the camera streams at its fps."""
+        cfg = self.config
+        # color at the depth's rate where the camera has one (a D435's color stops at 60 fps), else
+        # at 30 fps beside it, else none
+        color_rates = (cfg.fps, 30, None) if cfg.color else (None,)
+        for width, height in cfg.modes:
+            for color_fps in color_rates:
+                rc = rs.config()
+                rc.enable_stream(rs.stream.depth, width, height, rs.format.z16, cfg.fps)
+                if color_fps is not None:
+                    rc.enable_stream(rs.stream.color, width, height, rs.format.rgb8, color_fps)
+                if rc.can_resolve(rs.pipeline_wrapper(pipeline)):
+                    if cfg.record_to is not None:
+                        rc.enable_record_to_file(str(cfg.record_to))
+                    return rc, rc.resolve(rs.pipeline_wrapper(pipeline))
+        modes = " or ".join(f"{w}x{h}" for w, h in cfg.modes)
+        raise SourceError(f"{name}: mode depth {modes}@{cfg.fps} is not supported")
+
+    def _on_frames(self, frames) -> None:
+        """librealsense's callback, on its thread: copy the frame out and queue it."""
+        try:
             arrival = time.perf_counter()
-            if self._align is not None:
-                frames = self._align.process(frames)
+            frames = frames.as_frameset()
             depth = frames.get_depth_frame()
             if not depth:
-                continue
-            color = frames.get_color_frame() if self.config.color else None
-            color_img = np.asanyarray(color.get_data()).copy() if color else None
-            yield Frame(
+                return
+            color = frames.get_color_frame() if self.color_intrinsics is not None else None
+            number = depth.get_frame_number()
+            gap = 0 if self._last_number is None or number <= self._last_number else number - self._last_number - 1
+            self._last_number = number
+            frame = Frame(
                 depth=np.asanyarray(depth.get_data()).copy(),
                 depth_scale=self.depth_scale,
                 intrinsics=self.intrinsics,
                 timestamp_s=depth.get_timestamp() / 1000.0,
-                frame_number=depth.get_frame_number(),
+                frame_number=number,
                 arrival_s=arrival,
-                color=color_img,
-                color_intrinsics=self.intrinsics if (color_img is not None and self._align is not None) else None,
-                depth_to_color=np.eye(4) if (color_img is not None and self._align is not None) else None,
+                color=(np.asanyarray(color.get_data())[..., ::-1] if self._bgr else np.asanyarray(color.get_data())).copy()
+                if color else None,
+                color_intrinsics=self.color_intrinsics if color else None,
+                depth_to_color=self.depth_to_color if color else None,
+                lost_before=gap,
             )
+            self.delivered += 1
+            if self._writer is not None:
+                self._writer.write(frame.depth, frame.timestamp_s, frame.frame_number, frame.color)
+            frame.lost_before += self._dropped
+            try:
+                self._frames.put_nowait(frame)
+                self._dropped = 0
+            except queue.Full:  # the session is more than queue_frames behind: this frame is lost
+                self._dropped = frame.lost_before + 1
+        except BaseException as exc:  # raised in the session's thread
+            self._error = exc
+
+    def __iter__(self) -> Iterator[Frame]:
+        rs = _rs()
+        waited = 0.0
+        while self._pipeline is not None:
+            if self._error is not None:
+                raise self._error
+            try:
+                frame = self._frames.get(timeout=WAIT_S)
+            except queue.Empty:
+                if self._playback is not None and self._playback.current_status() == rs.playback_status.stopped:
+                    return
+                waited += WAIT_S
+                if waited >= FRAME_TIMEOUT_S:
+                    raise SourceError(f"{self.device_name}: no frame for {FRAME_TIMEOUT_S:g} s") from None
+                continue
+            waited = 0.0
+            self.lost += frame.lost_before
+            self.tracked += 1
+            yield frame
 
     def __exit__(self, *exc) -> None:
         if self._pipeline is not None:
             try:
-                self._pipeline.stop()
+                self._pipeline.stop()  # no callback runs after this returns
             except RuntimeError:
                 pass
             self._pipeline = None
+        if self._writer is not None:
+            self._writer.__exit__(*exc)
+            self._writer = None
+
+
+def check_recording_file(path: Path) -> None:
+    """SourceError (one line) unless ``path`` looks like a recording: suffix, a non-empty file."""
+    if path.suffix not in RECORDING_SUFFIXES:
+        raise SourceError(f"{path}: not a RealSense recording (expected .db3 or .bag)")
+    if not path.is_file():
+        raise SourceError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise SourceError(f"{path}: empty file")
 
 
 def time_span(path: Path) -> tuple[float, float]:
@@ -382,6 +502,7 @@ class RecordingWriter:
             ext.translation = [float(c) for c in self.depth_to_color[:3, 3]]
             self._depth[1].register_extrinsics_to(self._color[1], ext)
         self._recorder = rs.recorder(str(self.path), self._device)
+        self._times_s: list[float] = []
         self._queue = rs.frame_queue(4)
         for sensor, profile in [self._depth] + ([self._color] if self.with_color else []):
             sensor.open(profile)
@@ -398,6 +519,7 @@ class RecordingWriter:
             if color.shape != (ci.height, ci.width, 3):
                 raise ValueError(f"color is {color.shape}, the color stream is {ci.width}x{ci.height} RGB")
             items.append((self._color, np.ascontiguousarray(color, dtype=np.uint8), 3))
+        self._times_s.append(float(timestamp_s))
         for (sensor, profile), pixels, bpp in items:
             f = rs.software_video_frame()
             f.pixels, f.stride, f.bpp = pixels, pixels.shape[1] * bpp, bpp
@@ -414,6 +536,48 @@ class RecordingWriter:
     def __exit__(self, *exc) -> None:
         _release(sensor for sensor, _ in [self._depth] + ([self._color] if self.with_color else []))
         del self._recorder  # finalizes the file
+        if exc[0] is None:
+            restamp_db3(self.path, self._times_s)
+
+
+#: a frame's messages in a .db3, under /device_0/sensor_N/<Stream>_0/image/ (all at one timestamp)
+_FRAME_TOPICS = ("/image/data", "/image/metadata", "/image/camera_info")
+
+
+def restamp_db3(path: Path, frame_times_s: list[float]) -> None:
+    """Stamp every frame's messages in the .db3 ``path`` at the frame's time. ``rs.recorder``
+    stamps a message with the time it reached the recorder, and librealsense's real-time
+    playback (and the RealSense Viewer) plays a file at those stamps: a file written faster or
+    slower than its frames' clock would play at the writing's pace. ``frame_times_s`` are the
+    frames' timestamps in the order they were written; the first frame keeps its stamp."""
+    import sqlite3
+
+    with closing(sqlite3.connect(path)) as db, db:
+        topics = db.execute("SELECT id, name FROM topics").fetchall()
+        streams: dict[str, list[int]] = {}
+        for topic_id, name in topics:
+            for suffix in _FRAME_TOPICS:
+                if suffix in name:
+                    streams.setdefault(name[: name.index(suffix)], []).append(topic_id)
+        for prefix, ids in streams.items():
+            frames: dict[int, list[tuple[int, bytes]]] = {}  # old stamp -> its messages, read before any update
+            for msg_id, stamp, data in db.execute(
+                    f"SELECT id, timestamp, data FROM messages WHERE topic_id IN ({','.join('?' * len(ids))})", ids):
+                frames.setdefault(stamp, []).append((msg_id, bytes(data)))
+            if len(frames) != len(frame_times_s):
+                raise SourceError(f"{path}: {prefix} holds {len(frames)} frames, {len(frame_times_s)} were written")
+            first = min(frames)
+            for old, t in zip(sorted(frames), frame_times_s):
+                new = first + round((t - frame_times_s[0]) * 1e9)
+                for msg_id, data in frames[old]:
+                    if data[4:12] == _stamp(old):  # a ROS header's stamp: the same time
+                        data = data[:4] + _stamp(new) + data[12:]
+                    db.execute("UPDATE messages SET timestamp = ?, data = ? WHERE id = ?", (new, data, msg_id))
+
+
+def _stamp(ns: int) -> bytes:
+    """A ROS 2 builtin_interfaces/Time in little-endian CDR: int32 seconds, uint32 nanoseconds."""
+    return struct.pack("<iI", ns // 1_000_000_000, ns % 1_000_000_000)
 
 
 def _release(sensors) -> None:

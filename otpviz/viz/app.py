@@ -26,7 +26,7 @@ from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import build_session, run
 from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
 from otpviz.viz.blueprint import default_blueprint
-from otpviz.viz.rerun_sink import RerunSink
+from otpviz.viz.rerun_sink import BackgroundSink, RerunSink
 from otpviz.viz.rrd_file import saved_rrd
 
 log = logging.getLogger(__name__)
@@ -60,9 +60,11 @@ def new_recording(name: str) -> rr.RecordingStream:
     return rr.RecordingStream("otpviz", recording_id=f"otpviz-{name}-{int(time.time())}")
 
 
-def blueprint_for(configs: list[PredictorConfig]):
-    """The default layout for these configurations (``learned`` estimates the time to the transfer)."""
-    return default_blueprint([c.name for c in configs], time_to_transfer=any(isinstance(c, LearnedConfig) for c in configs))
+def blueprint_for(configs: list[PredictorConfig], live: bool = False):
+    """The default layout for these configurations (``learned`` estimates the time to the
+    transfer); ``live``: with the frames lost and thinned."""
+    return default_blueprint([c.name for c in configs], time_to_transfer=any(isinstance(c, LearnedConfig) for c in configs),
+                             live=live)
 
 
 def process_recording(
@@ -77,25 +79,32 @@ def process_recording(
 ) -> int:
     """Track, predict and log every frame of ``recording`` into ``rec``; returns frames read.
     ``on_start`` is called once the recording and its sidecar have been checked; ``window_s``
-    and ``every`` thin what is logged (see :class:`RerunSink`), never what is tracked."""
+    and ``every`` thin what is logged (see :class:`RerunSink`), never what is tracked. Paced to
+    the recording's clock (``realtime``), the logging runs behind the session, as live."""
     from otpviz.sources.realsense import RecordingSource
 
     ann = optional_annotation(recording)
     session = build_session(configs, ann)
     sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(recording.name, configs, ann),
-                     window_s=window_s, every=every)
+                     window_s=window_s, every=every, live=realtime)
     with RecordingSource(recording, realtime=realtime) as source:
         if on_start is not None:
             on_start()
-        return run(source, session, [sink], on_progress=on_progress)
+        return run(source, session, [BackgroundSink(sink) if realtime else sink], on_progress=on_progress)
 
 
-def process_camera(cam, rec: rr.RecordingStream, configs: list[PredictorConfig], mount: CameraMount,
-                   initializer=None, hand: str = "right") -> int:
-    """Track, predict and log a live camera (an open :class:`LiveSource`) into ``rec``."""
-    session = build_session(configs, mount=mount, initializer=initializer, hand=hand)
-    sink = RerunSink(rec, [c.name for c in configs], mount, session_info(cam.device_name, configs, None))
-    return run(cam, session, [sink])
+def process_camera(cam, rec: rr.RecordingStream, configs: list[PredictorConfig], mount: CameraMount | None,
+                   initializer=None, hand: str = "right", annotation: Annotation | None = None) -> int:
+    """Track, predict and log a live camera (an open :class:`LiveSource`, a recording played as
+    one with its ``annotation``) into ``rec``. The logging runs behind the session
+    (:class:`BackgroundSink`), which tracks every frame the camera delivers. ``mount`` (None: the
+    annotation's, else the default) places the camera."""
+    if annotation is not None and mount is not None:
+        annotation = dataclasses.replace(annotation, mount=mount)
+    session = build_session(configs, annotation, mount=mount, initializer=initializer, hand=hand)
+    sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(cam.device_name, configs, annotation),
+                     live=True)
+    return run(cam, session, [BackgroundSink(sink)])
 
 
 def export(
@@ -156,10 +165,13 @@ def rerun_executable() -> str:
     return exe
 
 
-def start_viewer(web: bool) -> tuple[subprocess.Popen, str, str | None]:
-    """Start a viewer bound to 127.0.0.1. Returns (process, gRPC url to log to, web url or None)."""
+def start_viewer(web: bool, memory_limit: str | None = None) -> tuple[subprocess.Popen, str, str | None]:
+    """Start a viewer bound to 127.0.0.1 (dropping its oldest data past ``memory_limit``, e.g.
+    ``2GB``). Returns (process, gRPC url to log to, web url or None)."""
     grpc_port = free_port()
     args = [rerun_executable(), "--bind", "127.0.0.1", "--port", str(grpc_port)]
+    if memory_limit is not None:
+        args += ["--memory-limit", memory_limit]
     web_url = None
     if web:
         web_port = free_port()
@@ -196,14 +208,15 @@ def stop_viewer(proc: subprocess.Popen) -> None:
 
 
 def view(run_into: Callable[[rr.RecordingStream], int], configs: list[PredictorConfig], web: bool,
-         save: Path | None, name: str, echo: Callable[[str], None] = print) -> None:
+         save: Path | None, name: str, echo: Callable[[str], None] = print, memory_limit: str | None = None,
+         live: bool = False) -> None:
     """Shared by replay and live: ``run_into(rec)`` logs a session into a viewer (native, or the
     web viewer on 127.0.0.1) or into the .rrd ``save``. ``save`` is written under a temporary
     name: a failed run leaves nothing, an interrupted one (Ctrl-C, SIGTERM) a valid file of the
     frames done, and then KeyboardInterrupt goes on up. The viewer process is stopped on every
     exit path but one: a native viewer window stays open once its run is complete."""
     rec = new_recording(name)
-    blueprint = blueprint_for(configs)
+    blueprint = blueprint_for(configs, live)
     if save is not None:
         try:
             with saved_rrd(rec, save, blueprint):
@@ -213,7 +226,7 @@ def view(run_into: Callable[[rr.RecordingStream], int], configs: list[PredictorC
             raise
         echo(f"wrote {save} ({n} frames)")
         return
-    proc, url, web_url = start_viewer(web)
+    proc, url, web_url = start_viewer(web, memory_limit)
     done = False
     try:
         rec.connect_grpc(url, default_blueprint=blueprint)

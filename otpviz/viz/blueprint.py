@@ -6,11 +6,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 
-def default_blueprint(configs: list[str], time_to_transfer: bool = False) -> rrb.Blueprint:
+def default_blueprint(configs: list[str], time_to_transfer: bool = False, live: bool = False) -> rrb.Blueprint:
     """3D scene (depth cloud, hand, body, OTPs, boxes); the phases of each predictor, the tracker
     and the body as state timelines; depth and color; error, weight, speed and delay plots (and the
-    estimated time to the transfer, where a configuration makes one: ``time_to_transfer``); the
-    event log. The time panel starts paused on the ``frame`` timeline."""
+    estimated time to the transfer, where a configuration makes one: ``time_to_transfer``; the
+    frames a live session lost before tracking and logged thinned: ``live``); the event log. The
+    time panel starts paused on the ``frame`` timeline."""
     parts = [rr.escape_entity_path_part(c) for c in configs]  # fix+lin+tf is not a plain path part
     # the 3D view shows the first configuration's OTPs and boxes; the others are a click away
     scene = rrb.Spatial3DView(
@@ -24,6 +25,9 @@ def default_blueprint(configs: list[str], time_to_transfer: bool = False) -> rrb
     )
     timing = [rrb.TimeSeriesView(name="time to the transfer (s)", origin="plots/time_to_transfer",
                                  plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop))] if time_to_transfer else []
+    if live:
+        timing.append(rrb.TimeSeriesView(name="frames lost, thinned", origin="plots/frames",
+                                         plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.LeftTop)))
     error_views = [
         rrb.TimeSeriesView(name=f"|error| {c} (m)", origin=f"plots/error/{p}") for c, p in zip(configs, parts)
     ]
@@ -46,7 +50,7 @@ def default_blueprint(configs: list[str], time_to_transfer: bool = False) -> rrb
                     rrb.TimeSeriesView(name="hand speed (m/s)", origin="plots/speed"),
                     rrb.TimeSeriesView(name="tracking delay (ms)", origin="plots/delay_ms"),
                     *timing,
-                    column_shares=[1, 1, 1, 2][: 3 + len(timing)],
+                    column_shares=[1, 1, 1, *[2] * len(timing)],
                 ),
                 row_shares=[2, 2, 1],
             ),

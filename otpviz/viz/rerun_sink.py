@@ -8,6 +8,9 @@ Depth (lossless PNG) and color (JPEG) are encoded on a worker thread (:class:`Im
 
 from __future__ import annotations
 
+import queue
+import threading
+import time
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 
@@ -74,15 +77,20 @@ class RerunSink:
         info: dict[str, str],
         window_s: tuple[float | None, float | None] = (None, None),
         every: int = 1,
+        live: bool = False,
     ):
         """``window_s``: only frames within (from, to) on the sensor clock are logged (None: no
         bound); ``every``: the heavy streams (depth, color, the body's and the hand region's
-        points) only on every ``every``-th logged frame, never the predictions."""
+        points) only on every ``every``-th logged frame, never the predictions. ``live``: a
+        camera (or a recording played as one) that can lose frames: every frame also plots the
+        frames lost before tracking and the frames whose heavy streams were thinned."""
         if every < 1:
             raise ValueError(f"every must be at least 1, got {every}")
         self.rec, self.configs, self.mount = rec, configs, mount
-        self.window_s, self.every = window_s, every
+        self.window_s, self.every, self.live = window_s, every, live
         self._logged = 0
+        self.lost = self.thinned = 0  # frames lost before tracking; frames logged without heavy streams
+        self._behind = False
         self._heavy = True  # whether this frame logs the heavy streams
         #: each configuration's entity path part: names such as fix+lin+tf are escaped
         self._part = {name: rr.escape_entity_path_part(name) for name in configs}
@@ -99,6 +107,7 @@ class RerunSink:
         self._box_states: dict[tuple[str, str], str] = {}  # (configuration, box) -> the state last logged
         self._on_reach = False  # whether the frames are on the reach timeline
         self._encoder = ImageEncoder(rec)
+        self._columns = ColumnBatch(rec)
         self._depth_style_done = False
 
     # -- static ------------------------------------------------------------------------------
@@ -129,6 +138,10 @@ class RerunSink:
         rec.log("plots/speed", rr.SeriesLines(names="hand speed (m/s)"), static=True)
         rec.log("plots/speed/peak", rr.SeriesPoints(colors=RED, markers="diamond", marker_sizes=6.0, names="peak detected"), static=True)
         rec.log("plots/delay_ms", rr.SeriesLines(names="tracking delay (ms)"), static=True)
+        if self.live:
+            rec.log("plots/frames/lost", rr.SeriesLines(colors=RED, names="lost before tracking"), static=True)
+            rec.log("plots/frames/thinned", rr.SeriesLines(colors=GREY, names="logged without depth, color, clouds"),
+                    static=True)
         info_md = "\n".join(f"- **{k}**: {v}" for k, v in self._info.items())
         rec.log("session/info", rr.TextDocument(info_md, media_type=rr.MediaType.MARKDOWN), static=True)
         self._log_styles(sf)
@@ -136,17 +149,22 @@ class RerunSink:
 
     # -- per frame ---------------------------------------------------------------------------
 
-    def on_frame(self, sf: SessionFrame) -> None:
+    def on_frame(self, sf: SessionFrame, behind: bool = False) -> None:
+        """Log one frame; ``behind``: the logging lags the session (:class:`BackgroundSink`), so
+        this frame leaves the heavy streams out."""
         lo, hi = self.window_s
         if (lo is not None and sf.observation.t < lo) or (hi is not None and sf.observation.t > hi):
             return
-        self._heavy = self._logged % self.every == 0
+        self._heavy = self._logged % self.every == 0 and not behind
         self._logged += 1
         if not self._static_done:
             self._log_static(sf)
         obs = sf.observation
         times = frame_times(sf)
         set_times(self.rec, times)
+        self._columns.frame(times)
+        if self.live:
+            self._log_losses(sf, behind)
         self._span = [self._span[0] if self._span else (obs.frame_number, obs.t), (obs.frame_number, obs.t)]
         if (sf.reach_pct is not None) != self._on_reach:
             # what is logged on change only must be logged again on the reach timeline too
@@ -160,6 +178,25 @@ class RerunSink:
         self._log_timing(sf)
         self._log_events(sf)
         self._log_states(sf)
+
+    def _log_losses(self, sf: SessionFrame, behind: bool) -> None:
+        """What a live session did not see or did not show: frames lost before tracking, frames
+        thinned, with an event where either begins (and where thinning ends)."""
+        rec, number = self.rec, sf.observation.frame_number
+        lost = sf.frame.lost_before if sf.frame is not None else 0
+        if lost:
+            self.lost += lost
+            rec.log("events", rr.TextLog(f"frame {number}: {lost} camera frame{'s' * (lost > 1)} lost before tracking",
+                                         level=rr.TextLogLevel.WARN))
+        if behind != self._behind:
+            self._behind = behind
+            rec.log("events", rr.TextLog(
+                f"frame {number}: the viewer falls behind: depth, color and clouds thinned" if behind
+                else f"frame {number}: the viewer caught up ({self.thinned} frames thinned so far)",
+                level=rr.TextLogLevel.WARN if behind else rr.TextLogLevel.INFO))
+        self.thinned += behind
+        self._columns.scalars("plots/frames/lost", self.lost)
+        self._columns.scalars("plots/frames/thinned", self.thinned)
 
     def _log_images(self, sf: SessionFrame, times: dict) -> None:
         frame, rec = sf.frame, self.rec
@@ -233,19 +270,19 @@ class RerunSink:
         """The body track: chest, shoulders, heading, the person's (thinned) grid points."""
         rec, body = self.rec, sf.observation.body
         if sf.chest_truth is not None:
-            rec.log("world/body/truth", rr.Points3D.from_fields(positions=sf.chest_truth[None]))
+            self._columns.points("world/body/truth", sf.chest_truth[None])
         if body is None:
             return
         if body.chest is None:
             for path in ("chest", "shoulders", "points"):
-                rec.log(f"world/body/{path}", rr.Points3D.from_fields(positions=_NONE))
+                self._columns.points(f"world/body/{path}", _NONE)
             rec.log("world/body/heading", rr.Arrows3D.from_fields(vectors=_NONE, origins=_NONE))
         else:
-            rec.log("world/body/chest", rr.Points3D.from_fields(positions=body.chest[None]))
-            rec.log("world/body/shoulders", rr.Points3D.from_fields(positions=np.stack([body.left_shoulder, body.right_shoulder])))
+            self._columns.points("world/body/chest", body.chest[None])
+            self._columns.points("world/body/shoulders", np.stack([body.left_shoulder, body.right_shoulder]))
             if self._heavy:
                 pts = body.points[body.mask]
-                rec.log("world/body/points", rr.Points3D.from_fields(positions=pts[:: max(1, len(pts) // BODY_MAX_POINTS)]))
+                self._columns.points("world/body/points", pts[:: max(1, len(pts) // BODY_MAX_POINTS)])
             rec.log("world/body/heading", rr.Arrows3D.from_fields(
                 origins=body.chest[None], vectors=np.array([[*(0.4 * body.heading), 0.0]])))
         if body.status is not self._body_status:
@@ -260,26 +297,26 @@ class RerunSink:
         to_robot = (lambda p: mount.to_robot(p)) if mount is not None else (lambda p: p)
         if obs.status is TrackStatus.LOST or obs.position is None:
             for path in ("region", "boundary", "seed", "approx", "position"):
-                rec.log(f"world/hand/{path}", rr.Points3D.from_fields(positions=_NONE))
+                self._columns.points(f"world/hand/{path}", _NONE)
         else:
             region = obs.region
             if len(region) > REGION_MAX_POINTS:
                 region = region[:: int(np.ceil(len(region) / REGION_MAX_POINTS))]
             pos = obs.position_robot if obs.position_robot is not None else to_robot(obs.position)
             if self._heavy:
-                rec.log("world/hand/region", rr.Points3D.from_fields(positions=to_robot(region)))
-                rec.log("world/hand/boundary", rr.Points3D.from_fields(positions=to_robot(obs.boundary)))
-            rec.log("world/hand/seed", rr.Points3D.from_fields(positions=to_robot(obs.seed)[None]))
-            rec.log("world/hand/approx", rr.Points3D.from_fields(positions=to_robot(obs.approx)[None]))
-            rec.log("world/hand/position", rr.Points3D.from_fields(positions=pos[None]))
+                self._columns.points("world/hand/region", to_robot(region))
+                self._columns.points("world/hand/boundary", to_robot(obs.boundary))
+            self._columns.points("world/hand/seed", to_robot(obs.seed)[None])
+            self._columns.points("world/hand/approx", to_robot(obs.approx)[None])
+            self._columns.points("world/hand/position", pos[None])
             self._trail = (self._trail + [pos])[-TRAIL_FRAMES:]
             if len(self._trail) > 1:
                 rec.log("world/hand/trail", rr.LineStrips3D.from_fields(strips=[np.array(self._trail)]))
         if sf.truth is not None:
-            rec.log("world/hand/truth", rr.Points3D.from_fields(positions=sf.truth[None]))
-        rec.log("plots/delay_ms", rr.Scalars(obs.delay_ms))
+            self._columns.points("world/hand/truth", sf.truth[None])
+        self._columns.scalars("plots/delay_ms", obs.delay_ms)
         step = next(iter(sf.steps.values()))
-        rec.log("plots/speed", rr.Scalars(step.speed_mps))
+        self._columns.scalars("plots/speed", step.speed_mps)
 
     def _log_config(self, sf: SessionFrame, name: str) -> None:
         rec, step, ref = self.rec, sf.steps[name], sf.reference_otp
@@ -287,13 +324,13 @@ class RerunSink:
         base = f"world/otp/{part}"
         for kind in ("static", "dynamic", "integrated"):
             p = getattr(step, kind)
-            rec.log(f"{base}/{kind}", rr.Points3D.from_fields(positions=_NONE if p is None else p[None]))
+            self._columns.points(f"{base}/{kind}", _NONE if p is None else p[None])
         if step.spread is not None or name in self._spread_shown:
             self._spread_shown.add(name)
             shown = step.spread is not None and step.integrated is not None
             rec.log(f"{base}/spread", rr.Ellipsoids3D.from_fields(
                 centers=step.integrated[None] if shown else _NONE, half_sizes=step.spread[None] if shown else _NONE))
-        rec.log(f"plots/weight/{part}", rr.Scalars(step.weight))
+        self._columns.scalars(f"plots/weight/{part}", step.weight)
         if Event.PEAK in step.events:
             rec.log("plots/speed/peak", rr.Scalars(step.speed_mps))
         if ref is None:
@@ -308,7 +345,7 @@ class RerunSink:
                 rec.log(f"{base}/box/{label}", rr.Boxes3D.from_fields(
                     colors=BOX_COLORS[state], labels=f"{label} box ({name}): {'inside' if inside else 'outside'}"))
         if step.integrated is not None:
-            rec.log(f"plots/error/{part}", rr.Scalars(np.abs(step.integrated - ref)))
+            self._columns.scalars(f"plots/error/{part}", np.abs(step.integrated - ref))
 
     def _log_timing(self, sf: SessionFrame) -> None:
         """Each estimate of the time left to the transfer, and from the first one on the true time
@@ -325,9 +362,9 @@ class RerunSink:
                 if len(self._timing_shown) == 1 and sf.time_to_transfer_s is not None:
                     rec.log("plots/time_to_transfer/reference", rr.SeriesLines(
                         colors=GREY, names="true time left (sidecar) (s)"), static=True)
-            rec.log(f"plots/time_to_transfer/{part}", rr.Scalars(step.time_to_transfer_s))
+            self._columns.scalars(f"plots/time_to_transfer/{part}", step.time_to_transfer_s)
         if self._timing_shown and sf.time_to_transfer_s is not None:
-            rec.log("plots/time_to_transfer/reference", rr.Scalars(sf.time_to_transfer_s))
+            self._columns.scalars("plots/time_to_transfer/reference", sf.time_to_transfer_s)
 
     def _log_limits(self) -> None:
         """The box limits as constant lines from the first frame to the last, in one column each."""
@@ -368,10 +405,71 @@ class RerunSink:
             rec.log("events", rr.TextLog(text, level=level))
 
     def close(self) -> None:
+        self._columns.flush()
         self._encoder.close()
         if self._static_done:
             self._log_limits()
         self.rec.flush()
+
+
+#: the per-frame points and scalars go out as columns once they span this much sensor time (s)
+COLUMN_BATCH_S = 0.2
+
+
+class ColumnBatch:
+    """The points and scalars logged every frame (OTPs, hand, chest, plots), sent as columns: one
+    ``send_columns`` per entity every COLUMN_BATCH_S instead of a log call per entity and frame
+    (about 70 calls a frame with every configuration, each some 50-100 µs of Python and GIL).
+    The viewer shows them up to COLUMN_BATCH_S late; everything else is logged as it comes."""
+
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        self._times: list[dict] = []
+        self._rows: dict[str, tuple[str, list[int], list[np.ndarray]]] = {}  # path -> (kind, frames, values)
+
+    def frame(self, times: dict[str, tuple[str, float] | None]) -> None:
+        """What follows is this frame's (:func:`frame_times`). A frame that enters or leaves the
+        ``reach`` timeline starts a new batch: a batch is on one set of timelines."""
+        if self._times and (self._spans_s(times) >= COLUMN_BATCH_S or (times["reach"] is None) != (self._times[0]["reach"] is None)):
+            self.flush()
+        self._times.append(times)
+
+    def _spans_s(self, times) -> float:
+        return times["sensor_time"][1] - self._times[0]["sensor_time"][1]
+
+    def points(self, path: str, positions: np.ndarray) -> None:
+        self._add(path, "points", np.asarray(positions, dtype=np.float64).reshape(-1, 3))
+
+    def scalars(self, path: str, values) -> None:
+        self._add(path, "scalars", np.atleast_1d(np.asarray(values, dtype=np.float64)))
+
+    def _add(self, path: str, kind: str, value: np.ndarray) -> None:
+        row = self._rows.setdefault(path, (kind, [], []))
+        row[1].append(len(self._times) - 1)
+        row[2].append(value)
+
+    def flush(self) -> None:
+        indexes_of: dict[tuple[int, ...], list] = {}  # most entities share one set of frames: their columns too
+        for path, (kind, frames, values) in self._rows.items():
+            indexes = indexes_of.get(tuple(frames))
+            if indexes is None:
+                indexes = indexes_of[tuple(frames)] = self._indexes(frames)
+            lengths = [len(v) for v in values]
+            flat = np.concatenate(values)
+            columns = (rr.Points3D.columns(positions=flat) if kind == "points" else rr.Scalars.columns(scalars=flat))
+            self.rec.send_columns(path, indexes=indexes, columns=columns.partition(lengths))
+        self._times, self._rows = [], {}
+
+    def _indexes(self, frames: list[int]) -> list:
+        times = [self._times[k] for k in frames]
+        # numpy columns (rerun converts a list value by value), in nanoseconds rounded as set_time rounds
+        # them: rerun truncates a float array's
+        nanos = np.round(np.array([t["sensor_time"][1] for t in times], dtype=np.float64) * 1e9).astype(np.int64)
+        indexes = [rr.TimeColumn("frame", sequence=np.array([t["frame"][1] for t in times], dtype=np.int64)),
+                   rr.TimeColumn("sensor_time", duration=nanos.astype("timedelta64[ns]"))]
+        if times[0]["reach"] is not None:
+            indexes.append(rr.TimeColumn("reach", sequence=np.array([t["reach"][1] for t in times], dtype=np.int64)))
+        return indexes
 
 
 class ImageEncoder:
@@ -428,11 +526,11 @@ def frame_times(sf: SessionFrame) -> dict[str, tuple[str, float] | None]:
 
 def set_times(rec: rr.RecordingStream, times: dict[str, tuple[str, float] | None]) -> None:
     """Log what follows at ``times`` (:func:`frame_times`)."""
-    for name, time in times.items():
-        if time is None:
+    for name, when in times.items():
+        if when is None:
             rec.disable_timeline(name)
         else:
-            rec.set_time(name, **{time[0]: time[1]})
+            rec.set_time(name, **{when[0]: when[1]})
 
 
 def _encode(depth: np.ndarray | None, color: np.ndarray | None) -> tuple[bytes | None, bytes | None]:
@@ -482,3 +580,58 @@ def describe_event(e: Event, step) -> str:
     if e is Event.END_TIME:
         return "end of prediction: t_f reached"
     return "end of prediction: hand moving away"
+
+
+class BackgroundSink:
+    """A sink that logs on a thread of its own behind a bounded queue, so that logging never
+    holds the session back. While more than ``thin_at`` frames wait, the frames taken from the
+    queue leave the heavy streams out (depth, color, the point clouds, the hand region): the
+    hand, the OTPs, the boxes, the states and the events are logged for every frame. Only a
+    full queue (the viewer cannot keep up even with those) makes the session wait."""
+
+    def __init__(self, sink: RerunSink, capacity: int = 900, thin_at: int = 8) -> None:
+        self.sink, self.thin_at = sink, thin_at
+        self._queue: queue.Queue = queue.Queue(maxsize=capacity)
+        self._error: BaseException | None = None
+        self.waited_s = 0.0  # how long the session waited for a full queue
+        self._thread = threading.Thread(target=self._work, name="otpviz-log", daemon=True)
+        self._thread.start()
+
+    def on_frame(self, sf: SessionFrame) -> None:
+        self._raise()
+        try:
+            self._queue.put_nowait(sf)
+        except queue.Full:
+            t = time.perf_counter()
+            while self._thread.is_alive():
+                try:
+                    self._queue.put(sf, timeout=0.1)
+                    break
+                except queue.Full:
+                    continue
+            self.waited_s += time.perf_counter() - t
+            self._raise()
+
+    def _work(self) -> None:
+        while True:
+            sf = self._queue.get()
+            if sf is None:
+                return
+            try:
+                self.sink.on_frame(sf, behind=self._queue.qsize() > self.thin_at)
+            except BaseException as exc:  # raised in the session's thread
+                self._error = exc
+                return
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def close(self) -> None:
+        """Log every frame still queued, then close the sink (also after Ctrl-C: the file keeps
+        what was processed)."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self.sink.close()
+        self._raise()

@@ -1,0 +1,153 @@
+"""``otpviz live`` on frames arriving at a camera's pace: a recording played as a camera
+(``--playback``, librealsense's real-time playback), the reader that queues the camera's frames,
+the logging that runs behind the session, and what the viewer says was lost or thinned."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import BUNDLED, ENV, wait_until
+from rrd_read import chunks_by_path, column
+
+from otpviz.sources.realsense import LiveConfig, LiveSource
+
+
+def _per_frame(path: Path, entity: str, component: str = "Points3D:positions") -> dict[int, list]:
+    frames, values = column(chunks_by_path(path).get(entity, []), component)
+    return {int(f): v for f, v in zip(frames, values)}
+
+
+def _n_frames(recording: Path) -> int:
+    return json.loads(recording.with_suffix(".json").read_text())["n_frames"]
+
+
+@pytest.mark.slow
+def test_live_playback_tracks_every_frame_and_predicts_what_export_does(tmp_path, otpviz):
+    """The bundled recording played as a camera at 30 fps, two configurations, into an .rrd: every
+    recorded frame is tracked, and the hand and every OTP equal export's on every frame."""
+    configs = ("-c", "paper", "-c", "learned")
+    live, offline = tmp_path / "live.rrd", tmp_path / "export.rrd"
+    proc = otpviz("live", "--playback", BUNDLED, *configs, "--save", live)
+    assert proc.returncode == 0, proc.stderr
+    assert f"({_n_frames(BUNDLED)} frames)" in proc.stdout and "lost" not in proc.stderr
+    assert otpviz("export", BUNDLED, *configs, "-o", offline).returncode == 0
+    for entity in ("/world/hand/position", "/world/otp/paper/integrated", "/world/otp/learned/integrated",
+                   "/world/otp/learned/static", "/world/body/chest"):
+        got, expected = _per_frame(live, entity), _per_frame(offline, entity)
+        assert sorted(got) == sorted(expected) and len(got) > 0.8 * _n_frames(BUNDLED), entity
+        for frame, value in expected.items():
+            np.testing.assert_array_equal(got[frame], value, err_msg=f"{entity} at frame {frame}")
+    lost = _per_frame(live, "/plots/frames/lost", "Scalars:scalars")
+    assert len(lost) == _n_frames(BUNDLED) and max(v[0] for v in lost.values()) == 0
+
+
+def test_a_written_recording_plays_for_its_frames_span(tmp_path):
+    """The writer stamps every message at its frame's time: librealsense's playback lasts as long
+    as the frames span, however fast the file was written (a render writes faster than real time)."""
+    import pyrealsense2 as rs
+
+    from otpviz.geometry import Intrinsics
+    from otpviz.sources.realsense import RecordingWriter
+
+    path, fps, n = tmp_path / "fast.db3", 90, 45
+    intr = Intrinsics.d435_depth(424, 240)
+    with RecordingWriter(path, intr, fps) as w:
+        for k in range(n):
+            w.write(np.full((240, 424), 1000 + k, np.uint16), 5.0 + k / fps, k, np.zeros((240, 424, 3), np.uint8))
+    duration = rs.context().load_device(str(path)).as_playback().get_duration().total_seconds()
+    assert duration == pytest.approx((n - 1) / fps, rel=0.01)
+    # the bundled recording was written the same way
+    bundled = rs.context().load_device(str(BUNDLED)).as_playback().get_duration().total_seconds()
+    assert bundled == pytest.approx((_n_frames(BUNDLED) - 1) / 30, rel=0.01)
+
+
+@pytest.mark.slow
+def test_a_slow_consumer_loses_frames_and_each_frame_says_how_many(tmp_path):
+    """The reader queues 5 frames; a consumer that stops for 0.5 s (15 frames at 30 fps) loses
+    the ones that did not fit. Frames handed over plus frames lost equal the recording's, and the
+    frame after each loss counts it."""
+    seen, lost_before = [], []
+    with LiveSource(LiveConfig(playback=BUNDLED, queue_frames=5)) as cam:
+        for k, frame in enumerate(cam):
+            seen.append(frame.frame_number)
+            lost_before.append(frame.lost_before)
+            if k == 20:
+                time.sleep(0.5)
+    assert cam.tracked == len(seen) and cam.lost == sum(lost_before) > 0
+    assert len(seen) + cam.lost == _n_frames(BUNDLED)
+    for k in range(1, len(seen)):  # a frame's count is the gap before it in the frame numbers
+        assert seen[k] - seen[k - 1] - 1 == lost_before[k]
+
+
+@pytest.mark.slow
+def test_the_viewer_counts_what_it_thinned_and_what_was_lost(tmp_path):
+    """A viewer made slow on purpose (the sink sleeps on every frame): the background sink thins
+    heavy streams while it is behind and never the hand or the OTPs. In the .rrd the frames
+    without depth are the frames the plot counts as thinned, every frame has its hand and OTP, and
+    the lost-frames plot ends at what the camera lost."""
+    from otpviz.prediction.configs import resolve_configs
+    from otpviz.session import build_session, run
+    from otpviz.viz.app import blueprint_for, new_recording, optional_annotation
+    from otpviz.viz.rerun_sink import BackgroundSink, RerunSink
+    from otpviz.viz.rrd_file import saved_rrd
+
+    class SlowSink(RerunSink):
+        def on_frame(self, sf, behind=False):
+            time.sleep(0.04)  # slower than the camera's 33 ms
+            super().on_frame(sf, behind)
+
+    configs = resolve_configs(["paper"])
+    out, rec = tmp_path / "slow.rrd", new_recording("slow")
+    ann = optional_annotation(BUNDLED)
+    with LiveSource(LiveConfig(playback=BUNDLED, queue_frames=10)) as cam, saved_rrd(rec, out, blueprint_for(configs)):
+        session = build_session(configs, ann)
+        sink = SlowSink(rec, ["paper"], session.tracker.mount, {}, live=True)
+        background = BackgroundSink(sink, thin_at=3)
+        n = run(cam, session, [background])
+    assert n == cam.tracked and sink.thinned > 0 and sink.lost == cam.lost
+    depth_frames = set(_per_frame(out, "/world/camera/depth", "EncodedDepthImage:blob"))
+    hands = _per_frame(out, "/world/hand/position")
+    otps = _per_frame(out, "/world/otp/paper/integrated")
+    thinned = _per_frame(out, "/plots/frames/thinned", "Scalars:scalars")
+    lost = _per_frame(out, "/plots/frames/lost", "Scalars:scalars")
+    assert len(thinned) == n and len(hands) == n and len(otps) == n
+    assert n - len(depth_frames) == sink.thinned == max(v[0] for v in thinned.values())
+    assert max(v[0] for v in lost.values()) == cam.lost
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_live_playback_leaves_a_valid_rrd_and_no_process(tmp_path, sig):
+    """A recording played as a camera, stopped half-way: exit 130, a readable .rrd of the frames
+    tracked, and nothing left running."""
+    out = tmp_path / "live.rrd"
+    proc = subprocess.Popen([sys.executable, "-m", "otpviz", "live", "--playback", str(BUNDLED), "--save", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, start_new_session=True)
+    partial = out.with_name(f".{out.name}.partial")
+    wait_until(lambda: partial.exists() and partial.stat().st_size > 200_000, 60, "live to log some frames")
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    frames = _per_frame(out, "/world/hand/position")
+    assert 0 < len(frames) < _n_frames(BUNDLED)
+    ps = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True)
+    assert ps.stdout.strip() == "", ps.stdout
+
+
+@pytest.mark.slow
+def test_live_refuses_bad_playback_input_in_one_line(tmp_path, otpviz, one_line_error):
+    bad = tmp_path / "bad.db3"
+    bad.write_bytes(b"not sqlite")
+    one_line_error(otpviz("live", "--playback", tmp_path / "missing.db3", "--save", tmp_path / "a.rrd"), "missing.db3")
+    one_line_error(otpviz("live", "--playback", bad, "--save", tmp_path / "a.rrd"), "bad.db3")
+    one_line_error(otpviz("live", "--playback", tmp_path / "x.txt", "--save", tmp_path / "a.rrd"), "x.txt")
+    one_line_error(otpviz("live", "--playback", BUNDLED, "--save", BUNDLED.with_suffix(".json"), "--force"), ".rrd")
+    one_line_error(otpviz("live", "--playback", BUNDLED, "--memory-limit", "lots", "--save", tmp_path / "a.rrd"),
+                   "--memory-limit", "2GB")
+    assert not list(tmp_path.glob("*.rrd")) and not list(tmp_path.glob(".*"))
