@@ -136,8 +136,20 @@ def test_a_signal_during_live_playback_leaves_a_valid_rrd_and_no_process(tmp_pat
     assert "Traceback" not in err
     frames = _per_frame(out, "/world/hand/position")
     assert 0 < len(frames) < _n_frames(BUNDLED)
-    ps = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True)
-    assert ps.stdout.strip() == "", ps.stdout
+    assert _in_group(proc.pid) == []
+
+
+def _in_group(pgid: int) -> list[int]:
+    """The processes still in process group ``pgid`` (from /proc: a fresh Debian has no pgrep)."""
+    left = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # it ended meanwhile
+            continue
+        if int(fields[2]) == pgid:  # after the name: state, ppid, pgrp
+            left.append(int(stat.parent.name))
+    return left
 
 
 @pytest.mark.slow

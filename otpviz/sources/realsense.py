@@ -286,8 +286,8 @@ class LiveSource:
                 resolved = rc.resolve(rs.pipeline_wrapper(pipeline))
             except RuntimeError as exc:
                 raise SourceError(f"{cfg.playback}: cannot be played ({_first_line(exc)})") from None
-            # paused until the pipeline runs: a playback started by the pipeline itself drops its
-            # first frame now and then (1 start in 12 here)
+            # paused until the session takes frames: a playback started by the pipeline itself drops
+            # its first frame now and then (1 start in 12 here)
             resolved.get_device().as_playback().pause()
         else:
             devices = ctx.query_devices()
@@ -323,6 +323,9 @@ class LiveSource:
         self._dropped = 0  # frames lost to a full queue since the last one queued
         self._last_number: int | None = None
         self._error: BaseException | None = None
+        # frames before the session asks for the first one (a viewer starting) are not the
+        # session's to lose: a camera's are let go, a playback waits, paused
+        self._consuming = threading.Event()
         try:
             profile = pipeline.start(rc, self._on_frames)
         except RuntimeError as exc:
@@ -333,7 +336,6 @@ class LiveSource:
         if cfg.playback is not None:
             self._playback = profile.get_device().as_playback()
             self._playback.set_real_time(True)
-            self._playback.resume()
         return self
 
     def _camera_config(self, rs, pipeline, name: str):
@@ -357,6 +359,8 @@ class LiveSource:
 
     def _on_frames(self, frames) -> None:
         """librealsense's callback, on its thread: copy the frame out and queue it."""
+        if not self._consuming.is_set():
+            return
         try:
             arrival = time.perf_counter()
             frames = frames.as_frameset()
@@ -395,6 +399,9 @@ class LiveSource:
     def __iter__(self) -> Iterator[Frame]:
         rs = _rs()
         waited = 0.0
+        self._consuming.set()
+        if self._playback is not None:
+            self._playback.resume()
         while self._pipeline is not None:
             if self._error is not None:
                 raise self._error
