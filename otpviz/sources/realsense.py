@@ -266,7 +266,6 @@ class LiveSource:
         self.depth_scale: float | None = None
         self.fps: float | None = None
         self.device_name = ""
-        self.delivered = 0  # frames librealsense handed over
         self.tracked = 0  # frames handed to the session
         self.lost = 0  # frames the camera sent that never reached the session
 
@@ -384,7 +383,6 @@ class LiveSource:
                 depth_to_color=self.depth_to_color if color else None,
                 lost_before=gap,
             )
-            self.delivered += 1
             if self._writer is not None:
                 self._writer.write(frame.depth, frame.timestamp_s, frame.frame_number, frame.color)
             frame.lost_before += self._dropped

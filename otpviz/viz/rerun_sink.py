@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import queue
 import threading
-import time
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 
@@ -593,24 +592,18 @@ class BackgroundSink:
         self.sink, self.thin_at = sink, thin_at
         self._queue: queue.Queue = queue.Queue(maxsize=capacity)
         self._error: BaseException | None = None
-        self.waited_s = 0.0  # how long the session waited for a full queue
         self._thread = threading.Thread(target=self._work, name="otpviz-log", daemon=True)
         self._thread.start()
 
     def on_frame(self, sf: SessionFrame) -> None:
         self._raise()
-        try:
-            self._queue.put_nowait(sf)
-        except queue.Full:
-            t = time.perf_counter()
-            while self._thread.is_alive():
-                try:
-                    self._queue.put(sf, timeout=0.1)
-                    break
-                except queue.Full:
-                    continue
-            self.waited_s += time.perf_counter() - t
-            self._raise()
+        while self._thread.is_alive():  # a full queue waits, unless the logging thread has died
+            try:
+                self._queue.put(sf, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+        self._raise()
 
     def _work(self) -> None:
         while True:
