@@ -368,7 +368,11 @@ class LiveSource:
                 return
             color = frames.get_color_frame() if self.color_intrinsics is not None else None
             number = depth.get_frame_number()
-            gap = 0 if self._last_number is None or number <= self._last_number else number - self._last_number - 1
+            if self._last_number is not None and number <= self._last_number:
+                # a repeat, or a frame that came after a later one (real-time playback does that
+                # now and then): the later one counted it as lost, and the tracker would refuse it
+                return
+            gap = 0 if self._last_number is None else number - self._last_number - 1
             self._last_number = number
             frame = Frame(
                 depth=np.asanyarray(depth.get_data()).copy(),
