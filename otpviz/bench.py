@@ -200,7 +200,7 @@ def export_figures(recording: Path, workdir: Path) -> dict[str, float]:
 
     out_path = workdir / "bench_export.rrd"
     t0 = time.perf_counter()
-    frames, _ = export(recording, out_path, resolve_configs(["paper"]))
+    frames = export(recording, out_path, resolve_configs(["paper"])).logged.frames
     elapsed = time.perf_counter() - t0
     return {"export_x_realtime": frames / 30.0 / elapsed, "export_rrd_mb": out_path.stat().st_size / 1e6}
 

@@ -15,9 +15,10 @@ import typer
 
 from otpviz import DEV_SET, __version__
 from otpviz.cliapp import app, command, report_failures, write_output
-from otpviz.outputs import check_outputs
+from otpviz.outputs import check_output_folder, check_outputs, is_stdout
 from otpviz.validate import (
-    UserError, check_fps, check_hand, check_memory_limit, check_suffix, check_window, check_workers, check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
+    UserError, check_fps, check_hand, check_memory_limit, check_suffix, check_window, check_window_within, check_workers,
+    check_rrd, check_seed, check_viewer, parse_mount, parse_pixel, parse_resolution,
     parse_vec3, plural, recording_arg,
 )
 
@@ -144,6 +145,7 @@ def export_cmd(
     runs from the start) and --every thins the heavy streams, for small bug reports."""
     from otpviz.prediction.configs import resolve_configs
     from otpviz.sources.annotations import sidecar_path
+    from otpviz.sources.realsense import time_span
     from otpviz.viz.app import export, frame_count, rerun_executable
 
     configs = resolve_configs(config)
@@ -152,6 +154,7 @@ def export_cmd(
     src = recording_arg(recording)
     check_window(start, stop, every)
     check_outputs([out], [src, sidecar_path(src)], force)
+    check_window_within(start, stop, time_span(src), src)
     t_start = time.perf_counter()
     with ExitStack() as stack:
         def progress():  # once the recording has been checked
@@ -161,25 +164,28 @@ def export_cmd(
             bar = stack.enter_context(typer.progressbar(length=frame_count(src), label=f"exporting {src.name}", file=sys.stderr))
             return lambda n: bar.update(1)
 
-        frames, interrupted = export(src, out, configs, progress=progress, window_s=(start, stop), every=every)
+        done = export(src, out, configs, progress=progress, window_s=(start, stop), every=every)
     elapsed = time.perf_counter() - t_start
-    size = out.stat().st_size / 1e6
-    if interrupted:
-        typer.echo(f"otpviz: interrupted: {out} holds the first {frames} frames ({size:.1f} MB), valid and readable", err=True)
+    where = done.saved.path
+    size = where.stat().st_size / 1e6
+    logged = done.logged.describe() if done.logged is not None else "no frames"
+    if done.saved.interrupted:
+        kept = f"; {out} is left as it was" if where != out else ""
+        typer.echo(f"otpviz: interrupted: {where} holds {logged} ({size:.1f} MB), valid and readable{kept}", err=True)
         raise typer.Exit(130)
-    typer.echo(f"wrote {out}: {frames} frames in {elapsed:.2f} s, {size:.1f} MB. View it with: {rerun_executable()} {out}")
+    typer.echo(f"wrote {out}: {logged} ({size:.1f} MB; took {elapsed:.1f} s). View it with: {rerun_executable()} {out}")
 
 
 @command("eval")
 def eval_cmd(
     paths: Annotated[Optional[list[Path]], typer.Argument(
-        metavar="PATH...", help="Motion CSVs (dataset format), depth recordings (.db3/.bag with sidecars), or folders of either.")] = None,
+        metavar="PATH", help="Motion CSVs (dataset format), depth recordings (.db3/.bag with sidecars), or folders of either.")] = None,
     config: ConfigOpt = None,
-    json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write the figures as JSON here.")] = None,
-    csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per motion and config here.")] = None,
+    json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write the figures as JSON here (- : to the standard output).")] = None,
+    csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per motion and config here (- : to the standard output).")] = None,
     rrd_out: Annotated[Optional[Path], typer.Option("--rrd", metavar="F.rrd", help="Write the run as a Rerun dashboard here.")] = None,
     markdown_out: Annotated[Optional[Path], typer.Option(
-        "--markdown", metavar="F.md", help="Write the figures as Markdown tables here, headed by this command.")] = None,
+        "--markdown", metavar="F.md", help="Write the figures as Markdown tables here, headed by this command (- : to the standard output).")] = None,
     list_configs: Annotated[bool, typer.Option("--list-configs", help="List the configurations and exit.")] = False,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
@@ -202,10 +208,11 @@ def eval_cmd(
     kind, result = _score(paths, configs, outs, force, workers, scheduler,
                           lambda n, kind: f"{plural(n, kind)} x {plural(len(configs), 'config')}")
     if result.skipped:
-        typer.echo(f"skipped as invalid: {', '.join(result.skipped)}", err=True)
+        typer.echo(f"skipped as invalid: {', '.join(f'{n} ({why})' for n, why in result.skipped.items())}", err=True)
     if result.n_motions == 0:
         raise UserError(f"no {kind} could be scored ({result.n_skipped} marked invalid, {len(result.failures)} unreadable)")
-    typer.echo(format_table(result))
+    if not any(map(is_stdout, outs)):  # the table would mix with what goes to stdout
+        typer.echo(format_table(result))
     write_output(json_out, lambda: json.dumps(result.to_json(), indent=1) + "\n")
     write_output(csv_out, lambda: format_csv(result))
     write_output(rrd_out, write=lambda p: write_dashboard(result, p, p.stem))
@@ -216,12 +223,12 @@ def eval_cmd(
 
 @command("sweep")
 def sweep_cmd(
-    paths: Annotated[list[Path], typer.Argument(metavar="DATA...", help="Motion CSVs, recordings, or folders of either.")],
+    paths: Annotated[list[Path], typer.Argument(metavar="DATA", help="Motion CSVs, recordings, or folders of either.")],
     config: Annotated[str, typer.Option("--config", "-c", metavar="NAME", help="The configuration to vary.")] = "paper",
     settings: Annotated[list[str], typer.Option("--set", metavar="FIELD=V1,V2,...", help="A field's values (repeatable: a grid).")] = [],
     metric: Annotated[str, typer.Option(metavar="NAME", help="Sort by this figure (lead_0.2_in_15cm, end_10cm, coarse_all, ...).")] = "lead_0.2_in_15cm",
-    json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write every point's figures as JSON here.")] = None,
-    csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per point here.")] = None,
+    json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write every point's figures as JSON here (- : to the standard output).")] = None,
+    csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per point here (- : to the standard output).")] = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     force: ForceOpt = False,
@@ -235,7 +242,8 @@ def sweep_cmd(
     _, result = _score(paths, configs, [json_out, csv_out], force, workers, scheduler,
                        lambda n, kind: f"{plural(len(configs), 'point')} x {plural(n, kind)}")
     rows = ranked(result, metric)
-    typer.echo(format_sweep(rows, metric))
+    if not any(map(is_stdout, (json_out, csv_out))):
+        typer.echo(format_sweep(rows, metric))
     write_output(json_out, lambda: json.dumps(sweep_json(rows, metric, result), indent=1) + "\n")
     write_output(csv_out, lambda: sweep_csv(rows))
     if result.failures:
@@ -249,11 +257,17 @@ def _score(paths, configs, outs, force: bool, workers, scheduler, label):
     from otpviz.evaluation.batch import collect_inputs, evaluate_inputs
 
     check_outputs(outs, paths, force)
-    kind, items, inputs = collect_inputs(paths)
-    check_outputs(outs, inputs, force)
+    inputs = collect_inputs(paths)
+    check_outputs(outs, inputs.reads, force)
     check_workers(workers, scheduler)
-    with typer.progressbar(length=len(items), label=label(len(items), kind), file=sys.stderr) as bar:
-        result = evaluate_inputs(kind, items, configs, on_item=lambda _: bar.update(1), workers=workers, scheduler=scheduler)
+    _tell_about(inputs)
+    kind, n = inputs.kind, len(inputs.items)
+    with ExitStack() as stack:  # one item: no bar, so that its error stays one line
+        bar = stack.enter_context(typer.progressbar(length=n, label=label(n, kind), file=sys.stderr)) if n > 1 else None
+        result = evaluate_inputs(inputs, configs, on_item=lambda _: bar and bar.update(1), workers=workers,
+                                 scheduler=scheduler)
+    if result.n_motions == 0 and len(result.failures) == 1 and not result.skipped:
+        raise UserError(result.failures[0].message)  # one bad file: the one line
     report_failures(result.failures)
     return kind, result
 
@@ -289,6 +303,8 @@ def synth_cmd(
         raise UserError("give exactly one of --motion, --scenario or --suite")
     if out is None:
         raise UserError("give the output with --out/-o")
+    if motion is not None and not motion.name.endswith("_skeleton.npz"):
+        raise UserError(f"{motion}: --motion takes a dataset skeleton, <name>_skeleton.npz (its <name>.json beside it)")
     check_fps(fps)
     check_seed(seed)
     intr = Intrinsics.d435_depth(*parse_resolution(resolution))
@@ -298,8 +314,8 @@ def synth_cmd(
     for path, _ in jobs:
         if path.suffix != ".db3":
             raise UserError(f"{path}: recordings are written as .db3")
-    if suite is not None and not out.exists():
-        out.mkdir(parents=True)
+    if suite is not None:
+        check_output_folder(out).mkdir(parents=True, exist_ok=True)
     inputs = [] if motion is None else [motion, motion.with_name(motion.name.removesuffix("_skeleton.npz") + ".json")]
     if dataset is not None and Path(dataset).is_dir():
         inputs += list(Path(dataset).iterdir())
@@ -359,12 +375,11 @@ def annotate_cmd(
     from otpviz.sources.annotations import sidecar_path, write_annotation
     from otpviz.sources.realsense import time_span
 
-    if not recording.exists():
-        raise UserError(f"{recording}: no such file")
+    recording = recording_arg(recording)
     check_outputs([sidecar_path(recording)], [recording], force)
     mount = parse_mount(camera, tilt)
     otp_m, human_m = parse_vec3(otp, "--otp"), parse_vec3(human, "--human")
-    t_first, t_last = time_span(recording)  # also: it is a recording
+    t_first, t_last = time_span(recording, exact=True)  # also: it is a recording
     if not (math.isfinite(transfer_time) and t_first <= transfer_time <= t_last):
         raise UserError(f"--transfer-time {transfer_time} s is outside {recording.name}'s frames ({t_first:.3f}..{t_last:.3f} s)")
     path = write_annotation(recording, otp_m, transfer_time, human_m, mount, scenario=scenario, hand=hand, force=force)
@@ -385,11 +400,9 @@ def synth_motions_cmd(
     if not 1 <= count <= 10000:
         raise UserError(f"--count must be in 1..10000, got {count}")
     check_seed(seed)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"{out}: is a file, expected a folder")
+    check_output_folder(out)
     motions = static_handover_set(count, seed=seed)
-    if not out.exists():
-        out.mkdir(parents=True)
+    out.mkdir(parents=True, exist_ok=True)
     check_outputs([out / f"{m.name}{s}" for m in motions for s in (".csv", "_chest.csv", ".json")], (), force)
     for m in motions:
         save_motion(m, out)
@@ -446,6 +459,24 @@ def fit_cmd(
     typer.echo(f"wrote {out}. Run it with: otpviz eval DATA -c learned:weights_file={out}")
 
 
+def _tell_about(inputs) -> None:
+    """What a batch does with inputs named twice and motions without a chest track."""
+    if inputs.repeated:
+        again = {p.resolve() for p in inputs.repeated}
+        typer.echo(f"otpviz: note: {plural(len(again), inputs.kind)} named more than once "
+                   f"({_some(p.stem for p in inputs.repeated)}): each is scored once", err=True)
+    if inputs.no_chest:
+        typer.echo(f"otpviz: warning: {plural(len(inputs.no_chest), inputs.kind)} without a <name>_chest.csv "
+                   f"({_some(inputs.no_chest)}): the predictors take the sidecar's human_initial_position for the chest "
+                   "throughout, which is far off for a walking person", err=True)
+
+
+def _some(names, n: int = 5) -> str:
+    """The first ``n`` distinct names, and ``...`` if there are more."""
+    distinct = list(dict.fromkeys(names))
+    return ", ".join(distinct[:n]) + (", ..." if len(distinct) > n else "")
+
+
 def _command_line() -> str:
     """This run's command as typed (program name ``otpviz``), for outputs that name their source."""
     import shlex
@@ -468,7 +499,7 @@ def _figures(h: dict) -> str:
 @command("bench")
 def bench_cmd(
     dataset: Annotated[Path, typer.Option(metavar="DIR", help="Motions to benchmark on. Default: the dev set beside the project.")] = DEV_SET,
-    json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write the figures as JSON here.")] = None,
+    json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write the figures as JSON here (- : to the standard output).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --json file.")] = False,
 ) -> None:
     """Print speed figures (predictor, tracker, sources, export)."""

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from otpviz import BUNDLED_RECORDING
-from otpviz.outputs import check_outputs
+from otpviz.outputs import check_input, check_outputs
 
 
 class UserError(Exception):
@@ -53,10 +53,7 @@ def parse_mount(camera: str, tilt: float):
 
 
 def recording_arg(recording: Path | None) -> Path:
-    path = recording or BUNDLED_RECORDING
-    if not path.exists():
-        raise UserError(f"{path}: no such recording")
-    return path
+    return check_input(recording or BUNDLED_RECORDING)
 
 
 def check_rrd(path: Path | None, option: str, inputs, force: bool) -> None:
@@ -100,6 +97,8 @@ def parse_pixel(text: str) -> tuple[int, int]:
 
 def check_workers(workers: int | None, scheduler: str | None = None) -> None:
     """A sane worker count; a scheduler that answers (before any progress is shown)."""
+    if workers is not None and scheduler is not None:
+        raise UserError("give --workers (local worker processes) or --scheduler (a Dask cluster's), not both")
     if workers is not None and not 1 <= workers <= 1024:
         raise UserError(f"--workers must be in 1..1024, got {workers}")
     if scheduler is not None:
@@ -116,6 +115,15 @@ def check_window(start: float | None, stop: float | None, every: int) -> None:
         raise UserError(f"--to {stop} s must come after --from {start} s")
     if not 1 <= every <= 1000:
         raise UserError(f"--every must be in 1..1000, got {every}")
+
+
+def check_window_within(start: float | None, stop: float | None, span_s: tuple[float, float], recording: Path) -> None:
+    """A --from/--to window must hold some of the recording's frames (``span_s``: first and last, s)."""
+    first, last = span_s
+    if start is not None and start > last:
+        raise UserError(f"--from {start:g} s is after the last frame of {recording.name} ({first:.2f}..{last:.2f} s)")
+    if stop is not None and stop < first:
+        raise UserError(f"--to {stop:g} s is before the first frame of {recording.name} ({first:.2f}..{last:.2f} s)")
 
 
 def check_suffix(path: Path | None, suffix: str, option: str) -> Path | None:

@@ -128,7 +128,7 @@ def test_eval_on_dev_motions_shape_range_determinism(dev_set):
     j1 = evaluate(motions, configs).to_json()
     j2 = evaluate(motions, configs).to_json()
     assert json.dumps(j1, sort_keys=True) == json.dumps(j2, sort_keys=True)
-    assert set(j1) == {"n_motions", "n_skipped", "configs", "motions", "trained_on"}
+    assert set(j1) == {"n_motions", "n_skipped", "skipped", "configs", "motions", "trained_on"}
     assert j1["trained_on"] == {"extended": j1["n_motions"], "learned": j1["n_motions"]}  # all fitted on 0-249
     assert j1["n_motions"] + j1["n_skipped"] == 6
     assert list(j1["configs"]) == list(CONFIGS)

@@ -34,7 +34,7 @@ def test_live_playback_tracks_every_frame_and_predicts_what_export_does(tmp_path
     live, offline = tmp_path / "live.rrd", tmp_path / "export.rrd"
     proc = otpviz("live", "--playback", BUNDLED, *configs, "--save", live)
     assert proc.returncode == 0, proc.stderr
-    assert f"({_n_frames(BUNDLED)} frames)" in proc.stdout and "lost" not in proc.stderr
+    assert f": {_n_frames(BUNDLED)} frames, " in proc.stdout and "lost" not in proc.stderr
     assert otpviz("export", BUNDLED, *configs, "-o", offline).returncode == 0
     for entity in ("/world/hand/position", "/world/otp/paper/integrated", "/world/otp/learned/integrated",
                    "/world/otp/learned/static", "/world/body/chest"):

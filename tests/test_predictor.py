@@ -265,9 +265,16 @@ def test_config_overrides_are_named_like_that_and_checked():
     (ext,) = resolve_configs(["extended:end_fast_mps=1.0"])
     assert ext.end_fast_mps == 1.0 and ext.walking_weights == CONFIGS["extended"].walking_weights
     assert resolve_configs(["fix+lin+tf:interaction_margin_m=0.4/0.1/0.3"])[0].interaction_margin_m == (0.4, 0.1, 0.3)
-    for bad, message in (("paper:nope=1", "not a field"), ("paper:peak_drop_ratio=2", "absurd"),
-                         ("paper:peak_drop_ratio=abc", "not a valid float"), ("paper:walking_weights=1", "not a field"),
-                         ("paper:linear_weights=maybe", "not a valid bool"), ("paper:intent_s=nan", "not a valid float")):
+    # each refusal says what is allowed
+    for bad, message in (("paper:nope=1", "not a field"), ("paper:peak_drop_ratio=2", r"peak_drop_ratio=2 must be in \(0, 1\)"),
+                         ("paper:peak_drop_ratio=abc", "not a finite number"), ("paper:walking_weights=1", "not a field"),
+                         ("paper:linear_weights=maybe", "not true or false"), ("paper:intent_s=nan", "not a finite number"),
+                         ("all:intent_s=0.1", r"'all' takes no overrides.*-c paper:intent_s=0.1"),
+                         ("paper:peak_drop_ratio", r"'peak_drop_ratio' needs a value \(paper:peak_drop_ratio=VALUE; now 0.8\)"),
+                         ("paper:interaction_margin_m=0.4/0.1", "takes 3 finite numbers separated by /"),
+                         ("paper:interaction_margin_m=0.4/0.1/9", r"each in \[0, 5\] m"),
+                         ("extended:end_closing_mps=3", r"end_closing_mps=3 must be in \[0, end_fast_mps\)"),
+                         ("extended:onset_frames=0", "onset_frames=0 must be in 1..100")):
         with pytest.raises(UnknownConfigError, match=message):
             resolve_configs([bad])
 

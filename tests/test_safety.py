@@ -157,10 +157,11 @@ def test_hypothesis_generated_inputs_never_end_in_a_traceback(tmp_path_factory):
 
     runner = CliRunner()
     number = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6))
-    vec = st.one_of(st.lists(number, min_size=3, max_size=3), st.lists(number, max_size=5), st.text(max_size=5))
+    json_value = st.one_of(number, st.booleans(), st.none(), st.text(max_size=3))  # a number's place, misfilled
+    vec = st.one_of(st.lists(number, min_size=3, max_size=3), st.lists(json_value, max_size=5), st.text(max_size=5))
     sidecar = st.fixed_dictionaries({"robot_position": vec, "human_initial_position": vec, "reference_otp": vec,
-                                     "transfer_time": st.one_of(number, st.text(max_size=3))},
-                                    optional={"valid": st.booleans()})
+                                     "transfer_time": json_value},
+                                    optional={"valid": json_value, "hand": json_value, "hard_failures": json_value})
     rows = st.lists(st.tuples(number, number, number, number), max_size=12)
 
     @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

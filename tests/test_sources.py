@@ -335,7 +335,7 @@ def test_annotations_round_trip_and_missing_keys(tmp_path):
         write_annotation(rec, [0, 0, 0], 1.0, [0, 1, 1], mount)
     meta = json.loads((tmp_path / "mine.json").read_text())
     (tmp_path / "mine.json").write_text(json.dumps(meta | {"hand": "both"}))
-    with pytest.raises(DataError, match="mine.json: hand must be right, left or any"):
+    with pytest.raises(DataError, match="mine.json: 'hand' must be right, left or any"):
         read_annotation(rec)
     del meta["camera"]
     (tmp_path / "mine.json").write_text(json.dumps(meta))

@@ -36,7 +36,7 @@ def export_rrd(tmp_path_factory):
     proc = otpviz("export", BUNDLED, "-o", out, "-c", "fix+lin+tf", "-c", "fix")
     assert proc.returncode == 0, proc.stderr
     # otpviz bench reads its speed from this line
-    assert re.search(rf"wrote .*: {n_frames()} frames in [\d.]+ s", proc.stdout), proc.stdout
+    assert re.search(rf"wrote .*: {n_frames()} frames, 0..{n_frames() - 1} at 0.00..2.90 s on the sensor clock", proc.stdout), proc.stdout
     return out
 
 

@@ -1,40 +1,77 @@
 """What ``otpviz eval`` scores: the paths a user names, resolved into motion files or depth
-recordings (never a mix), and scored with every configuration."""
+recordings (never a mix), each file once, and scored with every configuration. A path that does
+not exist or holds nothing to score stops the run before any work; a file that cannot be read
+is a failure of its own, named, and the others are scored."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from otpviz.evaluation.datasets import find_motion_files, load_motion
+from otpviz.evaluation.parallel import Failure, default_workers
 from otpviz.evaluation.recordings import evaluate_recordings, find_recordings, is_recording_path
-from otpviz.evaluation.parallel import default_workers
 from otpviz.evaluation.runner import EvalResult, evaluate
+from otpviz.outputs import check_input, resolved
 from otpviz.sidecars import DataError
 
 
-def collect_inputs(paths: list[Path]) -> tuple[str, list, list[Path]]:
-    """("recording", recording paths) or ("motion", loaded motions) for the paths given, with
-    every file the run reads (sidecars and chest tracks included: no output may be one)."""
+@dataclass
+class Inputs:
+    """What a batch scores: ``kind`` "motion" (loaded motions) or "recording" (paths)."""
+
+    kind: str
+    items: list
+    reads: list[Path]  # every file the run reads, sidecars and chest tracks included: no output may be one
+    failures: list[Failure] = field(default_factory=list)  # motion files that could not be read
+    #: files named again after their first time (a folder and a file in it): each scored once
+    repeated: list[Path] = field(default_factory=list)
+    no_chest: list[str] = field(default_factory=list)  # motions without a <name>_chest.csv
+
+
+def collect_inputs(paths: list[Path]) -> Inputs:
+    """The items the paths name, each file once (by its resolved path, in the order first named)."""
+    for p in paths:
+        check_input(p)
     if any(is_recording_path(p) for p in paths):
         if not all(is_recording_path(p) for p in paths):
             raise DataError("give either depth recordings (.db3/.bag) or motion CSVs, not both")
-        recordings = find_recordings(paths)
-        return "recording", recordings, [f for r in recordings for f in (r, r.with_suffix(".json"))]
-    files = find_motion_files(paths)
-    read = [f for c in files for f in (c, c.with_suffix(".json"), c.with_name(f"{c.stem}_chest.csv"))]
-    return "motion", [load_motion(f) for f in files], read
+        files, repeated = _once(find_recordings(paths))
+        return Inputs("recording", files, [f for r in files for f in (r, r.with_suffix(".json"))], repeated=repeated)
+    files, repeated = _once(find_motion_files(paths))
+    reads = [f for c in files for f in (c, c.with_suffix(".json"), c.with_name(f"{c.stem}_chest.csv"))]
+    motions, failures = [], []
+    for f in files:
+        try:
+            motions.append(load_motion(f))
+        except DataError as exc:
+            failures.append(Failure(len(failures), f.stem, str(exc)))
+    return Inputs("motion", motions, reads, failures, repeated, [m.name for m in motions if m.chest is None])
 
 
-def evaluate_inputs(kind: str, items: list, configs: list, on_item: Callable[[object], None] | None = None,
+def _once(files: list[Path]) -> tuple[list[Path], list[Path]]:
+    """(``files`` without repeats, the repeats) by resolved path: ``sm sm/a.csv ./sm`` is each motion once."""
+    seen, out, repeated = set(), [], []
+    for f in files:
+        real = resolved(f)
+        (repeated if real in seen else out).append(f)
+        seen.add(real)
+    return out, repeated
+
+
+def evaluate_inputs(inputs: Inputs, configs: list, on_item: Callable[[object], None] | None = None,
                     workers: int | None = None, scheduler: str | None = None) -> EvalResult:
-    """Score ``configs`` on the items of :func:`collect_inputs`; ``on_item`` after each one.
-    ``workers`` None: :func:`auto_workers`."""
+    """Score ``configs`` on ``inputs``; ``on_item`` after each one. ``workers`` None:
+    :func:`auto_workers`. The inputs' failures come first among the result's."""
     if workers is None:
-        workers = auto_workers(kind, len(items))
-    if kind == "recording":
-        return evaluate_recordings(items, configs, on_recording=on_item, workers=workers, scheduler=scheduler)
-    return evaluate(items, configs, on_motion=on_item, workers=workers, scheduler=scheduler)
+        workers = auto_workers(inputs.kind, len(inputs.items))
+    if inputs.kind == "recording":
+        result = evaluate_recordings(inputs.items, configs, on_recording=on_item, workers=workers, scheduler=scheduler)
+    else:
+        result = evaluate(inputs.items, configs, on_motion=on_item, workers=workers, scheduler=scheduler)
+    result.failures = [*inputs.failures, *result.failures]
+    return result
 
 
 #: below this many motion files a local cluster (about 1 s to start) costs more than it saves:

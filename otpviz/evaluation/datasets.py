@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from otpviz.outputs import write_text_atomic
-from otpviz.sidecars import DataError, check_transfer_time, read_sidecar, vec3
+from otpviz.sidecars import MAX_RANGE_M, DataError, check_transfer_time, far_rows, read_sidecar, vec3
 
 CSV_HEADER = "t,x,y,z"
 
@@ -80,16 +80,22 @@ def load_motion(csv_path: Path) -> Motion:
         if tc.shape != t.shape or not np.allclose(tc, t, atol=1e-6):
             raise DataError(f"{chest_path}: time column differs from {csv_path.name}")
     check_transfer_time(float(meta["transfer_time"]), float(t[0]), float(t[-1]), sidecar)
+    robot = vec3(meta, "robot_position", sidecar)
+    for what, file, rows in (("hand", csv_path, hand), ("chest", chest_path, chest)):
+        far = far_rows(rows, robot) if rows is not None else []
+        if len(far):
+            raise DataError(f"{file}: the {what} in data row {far[0] + 1} is more than {MAX_RANGE_M:g} m from the robot "
+                            f"({np.round(rows[far[0]], 3).tolist()})")
     return Motion(
         name=name,
         t=t,
         hand=hand,
         chest=chest,
-        robot_position=vec3(meta, "robot_position", sidecar),
+        robot_position=robot,
         human_position=vec3(meta, "human_initial_position", sidecar),
         reference_otp=vec3(meta, "reference_otp", sidecar),
         transfer_time=float(meta["transfer_time"]),
-        valid=bool(meta.get("valid", True)),
+        valid=meta.get("valid", True),
         meta=meta,
     )
 
@@ -116,9 +122,9 @@ def find_motion_files(paths: list[Path]) -> list[Path]:
             found.extend(hits)
         elif p.suffix == ".json" and p.with_suffix(".csv").exists():
             found.append(p.with_suffix(".csv"))
-        elif p.suffix == ".csv" or not p.exists():
-            if not p.exists():
-                raise DataError(f"{p}: no such file or folder")
+        elif not p.exists():
+            raise DataError(f"{p}: no such file or folder")
+        elif p.suffix == ".csv":
             found.append(p)
         else:
             raise DataError(f"{p}: not a motion (.csv with .json sidecar) or a folder of them")

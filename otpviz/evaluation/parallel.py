@@ -72,7 +72,9 @@ def fan_out(
     # Dask's workers get MALLOC_TRIM_THRESHOLD_=65536 by default, which turns off glibc's dynamic
     # mmap threshold: every image-sized array is then mmapped and page-faulted afresh, and a
     # render ran 1.4x slower in a worker than in this process.
-    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), \
+    # Ctrl-C in a terminal is this process's to handle, not the workers' (see quiet_worker)
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                          "distributed.worker.preload": ["otpviz.evaluation.quiet_worker"]}), \
             LocalCluster(n_workers=min(workers, len(items)), threads_per_worker=1, processes=True, host="127.0.0.1",
                          dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
         return _on(client, fn, items, names, on_done)

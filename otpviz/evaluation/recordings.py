@@ -12,7 +12,7 @@ import numpy as np
 
 from otpviz.evaluation.datasets import Motion
 from otpviz.evaluation.metrics import MotionScore, Trace, score_motion
-from otpviz.evaluation.runner import EvalResult, collect, score_one
+from otpviz.evaluation.runner import EvalResult, Skipped, collect, score_one
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import SessionFrame, build_session, run
 from otpviz.sidecars import DataError, check_transfer_time
@@ -171,12 +171,12 @@ def is_recording_path(p: Path) -> bool:
     return p.is_dir() and any(c.suffix in RECORDING_SUFFIXES for c in p.iterdir())
 
 
-def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | None:
-    """One recording end to end: (every configuration's score, the tracking figures), or None
-    for a recording whose sidecar marks it invalid. One task of a batch."""
+def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Skipped:
+    """One recording end to end: (every configuration's score, the tracking figures), or
+    Skipped for a recording whose sidecar marks it invalid. One task of a batch."""
     ann = read_annotation(path)
     if not ann.raw.get("valid", True):
-        return None
+        return Skipped.of(ann.raw)
     names = [c.name for c in configs]
     sink = EvalSink(names, transfer_time=ann.transfer_time)
     with RecordingSource(path) as source:
@@ -184,6 +184,11 @@ def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Non
     if sink.span_s is None:
         raise DataError(f"{path}: no depth frames to score")
     check_transfer_time(ann.transfer_time, *sink.span_s, ann.path)
+    for key, rows in (("hand_truth", sink.hand_truth), ("chest_truth", sink.chest_truth)):
+        covered = int(np.isfinite(np.array(rows).reshape(-1, 3)).all(axis=1).sum())
+        if key in ann.raw and covered < sink.frames:  # figures over the covered frames alone would mislead
+            raise DataError(f"{ann.path}: {key!r} has rows at {covered} of the {sink.frames} frames' times; it must "
+                            "cover every frame (or be left out)")
     scores = sink.scores(path.stem, ann.reference_otp, ann.transfer_time)
     replays = {name: sink.replay(ann, configs, *spec) for name, spec in TRUTH_REPLAYS.items()}
     sink.replays = {name: r for name, r in replays.items() if r is not None}
@@ -220,7 +225,8 @@ def evaluate_recordings(
     names = [p.stem for p in recordings]
     per_item, failures = fan_out(functools.partial(evaluate_recording, configs=configs), recordings, names, workers,
                                  scheduler, None if on_recording is None else (lambda k: on_recording(recordings[k])))
-    result = collect(names, configs, [None if r is None else r[0] for r in per_item], failures)
+    result = collect(names, configs, [r if r is None or isinstance(r, Skipped) else r[0] for r in per_item], failures)
+    per_item = [None if isinstance(r, Skipped) else r for r in per_item]  # the scored ones: (scores, sink)
     tracking = EvalSink([c.name for c in configs])
     per_recording = {}
     for name, r in zip(names, per_item):

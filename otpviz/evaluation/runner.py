@@ -34,7 +34,7 @@ class EvalResult:
 
     configs: list[str]
     scores: dict[str, list[MotionScore]]
-    skipped: list[str]  # the motions (or recordings) marked invalid, by name
+    skipped: dict[str, str]  # the motions (or recordings) marked invalid: name -> why
     tracking: dict | None = None  # end-to-end runs with ground truth: the tracker's figures
     #: end-to-end runs with ground truth at every frame: recordings.TRUTH_REPLAYS name -> config
     #: -> the scores with the truth in place of a tracker's output (in the order of ``scores``)
@@ -56,6 +56,7 @@ class EvalResult:
         out = {
             "n_motions": self.n_motions,
             "n_skipped": self.n_skipped,
+            "skipped": self.skipped,
             "configs": {name: summarize(self.scores[name]) for name in self.configs},
             "motions": [motion_record(s) for name in self.configs for s in self.scores[name]],
         }
@@ -68,11 +69,22 @@ class EvalResult:
         return out
 
 
-def score_one(motion: Motion, configs: list) -> dict[str, MotionScore] | None:
-    """Every configuration's score on one motion; None for a motion marked invalid. One task of
+@dataclass(frozen=True)
+class Skipped:
+    """An item its sidecar marks invalid (``"valid": false``), and why (its ``hard_failures``)."""
+
+    reason: str
+
+    @classmethod
+    def of(cls, meta: dict) -> Skipped:
+        return cls(", ".join(meta.get("hard_failures", [])) or "marked invalid")
+
+
+def score_one(motion: Motion, configs: list) -> dict[str, MotionScore] | Skipped:
+    """Every configuration's score on one motion, or Skipped for one marked invalid. One task of
     a batch: a plain function of its inputs, so that any worker gives the same result."""
     if not motion.valid:
-        return None
+        return Skipped.of(motion.meta)
     return {
         cfg.name: score_motion(motion.name, cfg.name, Trace.from_steps(predict_motion(motion, cfg)),
                                motion.reference_otp, motion.transfer_time, motion.hand)
@@ -84,12 +96,12 @@ def collect(names: list[str], configs: list, per_item: list, failures=()) -> Eva
     """An EvalResult from :func:`score_one`'s results, in the items' order (``failures`` index
     the items that could not be scored)."""
     scores: dict[str, list[MotionScore]] = {c.name: [] for c in configs}
-    skipped, failed = [], {f.index for f in failures}
+    skipped, failed = {}, {f.index for f in failures}
     for k, (name, result) in enumerate(zip(names, per_item)):
         if k in failed:
             continue
-        if result is None:
-            skipped.append(name)
+        if isinstance(result, Skipped):
+            skipped[name] = result.reason
             continue
         for c in configs:
             scores[c.name].append(result[c.name])

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor
 from otpviz.prediction.learned import LEARNED_WEIGHTS, LearnedConfig, LearnedPredictor, provenance
+from otpviz.bounds import show
 from otpviz.prediction.otp import OTPPredictor, PredictorConfig
 
 
@@ -65,6 +66,9 @@ def resolve_configs(names: list[str] | None) -> list[PredictorConfig | ExtendedC
     seen: set = set()
     for raw in names:
         base, _, overrides = raw.partition(":")
+        if base == "all" and overrides:
+            raise UnknownConfigError(f"config {raw!r}: 'all' takes no overrides; give them to one configuration "
+                                     f"(-c paper:{overrides})")
         picked = list(CONFIGS) if base == "all" and not overrides else [ALIASES.get(base, base)]
         for name in picked:
             if name not in CONFIGS:
@@ -93,9 +97,12 @@ def override(cfg, text: str, raw: str):
     for item in text.split(","):
         field, eq, value = item.partition("=")
         field = field.strip()
-        if not eq or field not in fields:
+        if field not in fields:
             raise UnknownConfigError(f"config {raw!r}: {field!r} is not a field of {cfg.name} "
                                      f"(fields: {', '.join(sorted(fields))})")
+        if not eq or not value.strip():
+            raise UnknownConfigError(f"config {raw!r}: {field!r} needs a value ({raw.partition(':')[0]}:{field}=VALUE; now "
+                                     f"{show(getattr(cfg, field))})")
         changes[field] = _parse(getattr(cfg, field), value.strip(), raw, field)
     try:
         return replace(cfg, **changes)
@@ -114,13 +121,20 @@ def _parse(default, value: str, raw: str, field: str):
         if isinstance(default, str):
             return value
         if isinstance(default, tuple):
-            return tuple(float(v) for v in value.split("/"))
+            out = tuple(float(v) for v in value.split("/"))
+            if len(out) != len(default) or not all(map(math.isfinite, out)):
+                raise UnknownConfigError(f"config {raw!r}: {field} takes {len(default)} finite numbers separated by / "
+                                         f"(now {show(default)}), got {value!r}")
+            return out
         out = float(value)
         if not math.isfinite(out):
             raise ValueError(value)
         return out
+    except UnknownConfigError:
+        raise
     except ValueError:
-        raise UnknownConfigError(f"config {raw!r}: {field}={value!r} is not a valid {type(default).__name__}") from None
+        kind = {bool: "true or false", int: "an integer", float: "a finite number"}.get(type(default), type(default).__name__)
+        raise UnknownConfigError(f"config {raw!r}: {field}={value!r} is not {kind}") from None
 
 
 def describe_configs() -> list[str]:

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from otpviz.bounds import check_bounds
 from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.prediction.minjerk import minjerk_progress
 from otpviz.prediction.otp import body_point, check_observation, held_step
@@ -95,16 +96,23 @@ class ExtendedConfig:
     end_leave_mps: float = 0.4  # it approaches the robot slower than this (it is on its way past)
 
     def __post_init__(self) -> None:
-        windows = (self.body_window_s, self.walking_window_s, self.hand_window_s, self.end_window_s, self.onset_extension_window_s,
-                   self.onset_lookback_s, self.history_s, self.end_fast_window_s)
-        ok = (all(0.0 < w <= 10.0 for w in windows) and 0.05 <= self.default_reach_s <= 5.0
-              and 0.0 < self.peak_drop_ratio < 1.0 and np.shape(self.walking_weights) == (14, 3)
-              and np.isfinite(self.walking_weights).all() and 0.0 < self.end_near_robot_m <= 5.0
-              and 0.0 <= self.end_closing_mps < self.end_fast_mps <= 10.0 and 0.0 < self.end_near_prior_m <= 2.0
-              and 1 <= self.onset_frames <= 100 and 0 <= self.max_rejected <= 100
-              and 0.0 <= self.weight_before_peak <= 1.0 and 0.0 <= self.min_progress < 1.0)
-        if not ok:
-            raise ValueError(f"extended config {self.name!r}: absurd parameter value")
+        windows = ("body_window_s", "walking_window_s", "hand_window_s", "end_window_s", "onset_extension_window_s",
+                   "onset_lookback_s", "history_s", "end_fast_window_s")
+        check_bounds(f"extended config {self.name!r}", self, {
+            **{w: (0.0 < getattr(self, w) <= 10.0, "in (0, 10] s") for w in windows},
+            "default_reach_s": (0.05 <= self.default_reach_s <= 5.0, "in [0.05, 5] s"),
+            "peak_drop_ratio": (0.0 < self.peak_drop_ratio < 1.0, "in (0, 1)"),
+            "walking_weights": (np.shape(self.walking_weights) == (14, 3) and np.isfinite(self.walking_weights).all(),
+                                "14 x 3 finite numbers"),
+            "end_near_robot_m": (0.0 < self.end_near_robot_m <= 5.0, "in (0, 5] m"),
+            "end_fast_mps": (0.0 < self.end_fast_mps <= 10.0, "in (0, 10] m/s"),
+            "end_closing_mps": (0.0 <= self.end_closing_mps < self.end_fast_mps, "in [0, end_fast_mps) m/s"),
+            "end_near_prior_m": (0.0 < self.end_near_prior_m <= 2.0, "in (0, 2] m"),
+            "onset_frames": (1 <= self.onset_frames <= 100, "in 1..100"),
+            "max_rejected": (0 <= self.max_rejected <= 100, "in 0..100"),
+            "weight_before_peak": (0.0 <= self.weight_before_peak <= 1.0, "in [0, 1]"),
+            "min_progress": (0.0 <= self.min_progress < 1.0, "in [0, 1)"),
+        })
 
 
 def walking_features(robot: np.ndarray, chest: np.ndarray, v_chest: np.ndarray, hand: np.ndarray) -> np.ndarray:

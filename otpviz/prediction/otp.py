@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from otpviz.bounds import check_bounds
 from otpviz.kinematics import least_squares_velocity, push_window
 from otpviz.prediction.minjerk import integrate, invert_minjerk, weight_linear, weight_quadratic
 from otpviz.types import Event, Phase, PredictionStep
@@ -50,22 +51,19 @@ class PredictorConfig:
     away_distance_m: float = 0.10
 
     def __post_init__(self) -> None:
-        checks = {
-            "default_duration_s": 0.05 <= self.default_duration_s <= 10.0,
-            "velocity_window_s": 0.01 <= self.velocity_window_s <= 5.0,
-            "intent_speed_mps": 0.0 < self.intent_speed_mps <= 10.0,
-            "intent_lateral_ratio": 0.0 < self.intent_lateral_ratio <= 10.0,
-            "intent_s": 0.0 <= self.intent_s <= 5.0,
-            "interaction_margin_m": len(self.interaction_margin_m) == 3
-            and all(0.0 <= m <= 5.0 for m in self.interaction_margin_m),
-            "peak_min_speed_mps": 0.0 <= self.peak_min_speed_mps <= 20.0,
-            "peak_drop_ratio": 0.0 < self.peak_drop_ratio < 1.0,
-            "away_s": 0.0 <= self.away_s <= 5.0,
-            "away_distance_m": 0.0 <= self.away_distance_m <= 5.0,
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"predictor config {self.name!r}: absurd value for {', '.join(bad)}")
+        m = self.interaction_margin_m
+        check_bounds(f"predictor config {self.name!r}", self, {
+            "default_duration_s": (0.05 <= self.default_duration_s <= 10.0, "in [0.05, 10] s"),
+            "velocity_window_s": (0.01 <= self.velocity_window_s <= 5.0, "in [0.01, 5] s"),
+            "intent_speed_mps": (0.0 < self.intent_speed_mps <= 10.0, "in (0, 10] m/s"),
+            "intent_lateral_ratio": (0.0 < self.intent_lateral_ratio <= 10.0, "in (0, 10]"),
+            "intent_s": (0.0 <= self.intent_s <= 5.0, "in [0, 5] s"),
+            "interaction_margin_m": (len(m) == 3 and all(0.0 <= v <= 5.0 for v in m), "3 values x/y/z, each in [0, 5] m"),
+            "peak_min_speed_mps": (0.0 <= self.peak_min_speed_mps <= 20.0, "in [0, 20] m/s"),
+            "peak_drop_ratio": (0.0 < self.peak_drop_ratio < 1.0, "in (0, 1)"),
+            "away_s": (0.0 <= self.away_s <= 5.0, "in [0, 5] s"),
+            "away_distance_m": (0.0 <= self.away_distance_m <= 5.0, "in [0, 5] m"),
+        })
 
 
 #: a velocity window counts as full when its samples span this much less than it (the sampling

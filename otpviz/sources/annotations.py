@@ -20,9 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from otpviz.outputs import write_text_atomic
-from otpviz.sidecars import DataError, check_near_robot, read_sidecar
+from otpviz.sidecars import DataError, check_fields, read_sidecar, truth_rows
 from otpviz.geometry import CameraMount
-from otpviz.types import HANDS
 
 CAMERA_KEYS = ("position_m", "tilt_deg")
 
@@ -76,30 +75,13 @@ def read_annotation(recording: Path) -> Annotation:
     path = sidecar_path(recording)
     if not path.exists():
         raise DataError(f"{path}: no annotation beside {Path(recording).name} (create one with otpviz annotate)")
-    meta = read_sidecar(path)
-    cam = meta.get("camera")
-    if not isinstance(cam, dict) or any(k not in cam for k in CAMERA_KEYS):
-        raise DataError(f"{path}: missing key camera.position_m / camera.tilt_deg (the camera pose in the robot frame)")
-    try:
-        mount = CameraMount(
-            position_m=tuple(float(c) for c in cam["position_m"]),
-            tilt_deg=float(cam["tilt_deg"]),
-            yaw_deg=float(cam.get("yaw_deg", 0.0)),
-        )
-        if len(mount.position_m) != 3 or not np.isfinite(mount.position_m).all():
-            raise ValueError("camera.position_m is not 3 finite numbers")
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"{path}: bad camera pose ({exc})") from None
-    check_near_robot(np.asarray(mount.position_m), np.asarray(meta["robot_position"], float), "camera.position_m", path)
-    truth, chest = _rows(meta, "hand_truth", path), _rows(meta, "chest_truth", path)
-    visible = None
-    if "hand_visible" in meta:
-        visible = np.asarray(meta["hand_visible"])
-        if truth is None or visible.shape != (len(truth),) or visible.dtype != bool:
-            raise DataError(f"{path}: hand_visible must be one true/false per hand_truth row")
-    hand = meta.get("hand", "right")
-    if hand not in HANDS:
-        raise DataError(f"{path}: hand must be right, left or any, got {hand!r}")
+    meta = read_sidecar(path)  # every key's type and range checked
+    if "camera" not in meta:
+        raise DataError(f"{path}: missing key camera (its position_m and tilt_deg: the camera pose in the robot frame)")
+    cam = meta["camera"]
+    mount = CameraMount(position_m=tuple(float(c) for c in cam["position_m"]), tilt_deg=float(cam["tilt_deg"]),
+                        yaw_deg=float(cam.get("yaw_deg", 0.0)))
+    visible = np.asarray(meta["hand_visible"], bool) if "hand_visible" in meta else None
     return Annotation(
         path=path,
         mount=mount,
@@ -108,25 +90,12 @@ def read_annotation(recording: Path) -> Annotation:
         reference_otp=np.asarray(meta["reference_otp"], float),
         transfer_time=float(meta["transfer_time"]),
         scenario=meta.get("scenario"),
-        hand_truth=truth,
+        hand_truth=truth_rows(meta, "hand_truth", path),
         hand_visible=visible,
-        chest_truth=chest,
-        hand=hand,
+        chest_truth=truth_rows(meta, "chest_truth", path),
+        hand=meta.get("hand", "right"),
         raw=meta,
     )
-
-
-def _rows(meta: dict, key: str, path: Path) -> np.ndarray | None:
-    """Optional per-frame ``[t, x, y, z]`` rows, sorted by time."""
-    if key not in meta:
-        return None
-    try:
-        rows = np.asarray(meta[key], dtype=float)
-    except (TypeError, ValueError):
-        rows = np.zeros((0, 0))
-    if rows.ndim != 2 or rows.shape[1] != 4 or not np.isfinite(rows).all() or np.any(np.diff(rows[:, 0]) <= 0):
-        raise DataError(f"{path}: {key} must be rows of [t, x, y, z] with increasing t")
-    return rows
 
 
 def write_annotation(
@@ -142,8 +111,6 @@ def write_annotation(
 ) -> Path:
     """Write a sidecar for a user's own recording; refuses to overwrite without ``force``."""
     path = sidecar_path(recording)
-    if hand not in HANDS:
-        raise DataError(f"hand must be right, left or any, got {hand!r}")
     if path.exists() and not force:
         raise DataError(f"{path}: exists; pass --force to overwrite it")
     robot = list(mount.position_m) if robot_position is None else [float(c) for c in robot_position]
@@ -158,5 +125,6 @@ def write_annotation(
         "hand": hand,
         "frame": {"name": "robot", "description": "z up, y from the robot towards the human, x = y cross z; m, s"},
     }
+    check_fields(meta, path)  # what a reader would refuse is not written
     write_text_atomic(path, json.dumps(meta, indent=1) + "\n")
     return path

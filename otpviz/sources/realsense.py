@@ -443,15 +443,21 @@ def check_recording_file(path: Path) -> None:
         raise SourceError(f"{path}: empty file")
 
 
-def time_span(path: Path) -> tuple[float, float]:
-    """(first, last) depth frame time of a recording (s, device clock): the first frame's
-    timestamp and the recording's duration after it. SourceError if it is not a recording."""
+def time_span(path: Path, exact: bool = False) -> tuple[float, float]:
+    """(first, last) depth frame time of a recording (s, device clock). ``exact``: every frame
+    read (seconds for a long recording); else the first frame's time and the playback duration
+    after it, which is the frames' span for a camera's recording and for what otpviz writes
+    (its writer stamps each message at its frame's time). SourceError if it is not a recording."""
     with RecordingSource(path) as src:
         first = next(iter(src), None)
         if first is None:
             raise SourceError(f"{path}: recording has no depth frames")
-        duration = src.duration_s
-    return first.timestamp_s, first.timestamp_s + duration
+        last = first.timestamp_s + src.duration_s
+        if exact:
+            last = first.timestamp_s
+            for frame in src:
+                last = frame.timestamp_s
+    return first.timestamp_s, last
 
 
 def record_camera(config: LiveConfig, seconds: float) -> int:

@@ -5,6 +5,7 @@ ports, files."""
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import json
 import logging
 import os
@@ -24,10 +25,11 @@ from otpviz.geometry import CameraMount
 from otpviz.prediction.learned import LearnedConfig
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import build_session, run
+from otpviz.sidecars import check_transfer_time
 from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
 from otpviz.viz.blueprint import default_blueprint
-from otpviz.viz.rerun_sink import BackgroundSink, RerunSink
-from otpviz.viz.rrd_file import saved_rrd
+from otpviz.viz.rerun_sink import BackgroundSink, Logged, RerunSink
+from otpviz.viz.rrd_file import SavedRrd, saved_rrd
 
 log = logging.getLogger(__name__)
 
@@ -52,8 +54,19 @@ def session_info(source_name: str, configs: list[PredictorConfig], annotation: A
     }
 
 
+#: the playback span (see :func:`time_span`) is a frame's time, or the recorder's latency, off
+PLAYBACK_SPAN_TOL_S = 0.1
+
+
 def optional_annotation(recording: Path) -> Annotation | None:
-    return read_annotation(recording) if sidecar_path(recording).exists() else None
+    """The sidecar beside ``recording``, if any; its transfer time must lie within the frames."""
+    from otpviz.sources.realsense import time_span
+
+    if not sidecar_path(recording).exists():
+        return None
+    ann = read_annotation(recording)
+    check_transfer_time(ann.transfer_time, *time_span(recording), ann.path, tol_s=PLAYBACK_SPAN_TOL_S)
+    return ann
 
 
 def new_recording(name: str) -> rr.RecordingStream:
@@ -73,12 +86,12 @@ def process_recording(
     configs: list[PredictorConfig],
     realtime: bool = False,
     on_progress: Callable[[int], None] | None = None,
-    on_start: Callable[[], None] | None = None,
+    on_start: Callable[[RerunSink], None] | None = None,
     window_s: tuple[float | None, float | None] = (None, None),
     every: int = 1,
-) -> int:
-    """Track, predict and log every frame of ``recording`` into ``rec``; returns frames read.
-    ``on_start`` is called once the recording and its sidecar have been checked; ``window_s``
+) -> Logged:
+    """Track, predict and log every frame of ``recording`` into ``rec``; returns what was logged.
+    ``on_start(sink)`` is called once the recording and its sidecar have been checked; ``window_s``
     and ``every`` thin what is logged (see :class:`RerunSink`), never what is tracked. Paced to
     the recording's clock (``realtime``), the logging runs behind the session, as live."""
     from otpviz.sources.realsense import RecordingSource
@@ -89,12 +102,13 @@ def process_recording(
                      window_s=window_s, every=every, live=realtime)
     with RecordingSource(recording, realtime=realtime) as source:
         if on_start is not None:
-            on_start()
-        return run(source, session, [BackgroundSink(sink) if realtime else sink], on_progress=on_progress)
+            on_start(sink)
+        read = run(source, session, [BackgroundSink(sink) if realtime else sink], on_progress=on_progress)
+    return sink.logged(read)
 
 
 def process_camera(cam, rec: rr.RecordingStream, configs: list[PredictorConfig], mount: CameraMount | None,
-                   initializer=None, hand: str = "right", annotation: Annotation | None = None) -> int:
+                   initializer=None, hand: str = "right", annotation: Annotation | None = None) -> Logged:
     """Track, predict and log a live camera (an open :class:`LiveSource`, a recording played as
     one with its ``annotation``) into ``rec``. The logging runs behind the session
     (:class:`BackgroundSink`), which tracks every frame the camera delivers. ``mount`` (None: the
@@ -104,7 +118,17 @@ def process_camera(cam, rec: rr.RecordingStream, configs: list[PredictorConfig],
     session = build_session(configs, annotation, mount=mount, initializer=initializer, hand=hand)
     sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(cam.device_name, configs, annotation),
                      live=True)
-    return run(cam, session, [BackgroundSink(sink)])
+    return sink.logged(run(cam, session, [BackgroundSink(sink)]))
+
+
+@dataclass
+class Exported:
+    """What :func:`export` wrote: ``logged`` None if it was interrupted before the first frame was
+    read; ``saved.path``: where the file is (beside the output, for an interrupted run over an
+    existing one)."""
+
+    saved: SavedRrd
+    logged: Logged | None = None
 
 
 def export(
@@ -114,28 +138,27 @@ def export(
     progress: Callable[[], Callable[[int], None]] | None = None,
     window_s: tuple[float | None, float | None] = (None, None),
     every: int = 1,
-) -> tuple[int, bool]:
-    """Write ``out`` (.rrd with the default blueprint). Returns (frames, interrupted): on Ctrl-C
-    the frames done so far are kept in a valid file. Writes to a temporary name first, so an
-    existing ``out`` is only replaced by a complete (or cleanly interrupted) export.
-    ``progress()``, called once the recording has been checked, gives the per-frame callback."""
+) -> Exported:
+    """Write ``out`` (.rrd with the default blueprint). On Ctrl-C the frames done so far are kept
+    in a valid file (see :func:`saved_rrd` for where). ``progress()``, called once the recording
+    has been checked, gives the per-frame callback."""
     rec = new_recording(recording.stem)
-    frames, interrupted, report = 0, False, []
+    started: list = []  # the sink and the progress callback, once the recording has been checked
 
-    def on_frame(n: int) -> None:
-        nonlocal frames
-        frames = n
-        if report:
-            report[0](n)
+    def on_progress(n: int) -> None:
+        if started[1] is not None:
+            started[1](n)
 
     try:
-        with saved_rrd(rec, out, blueprint_for(configs)):
-            process_recording(recording, rec, configs, on_progress=on_frame,
-                              on_start=None if progress is None else lambda: report.append(progress()),
-                              window_s=window_s, every=every)
+        with saved_rrd(rec, out, blueprint_for(configs)) as saved:
+            result = Exported(saved)
+            result.logged = process_recording(
+                recording, rec, configs, on_progress=on_progress, window_s=window_s, every=every,
+                on_start=lambda sink: started.extend([sink, None if progress is None else progress()]))
     except KeyboardInterrupt:
-        interrupted = True
-    return frames, interrupted
+        if started:  # what the file holds (the frame being logged when interrupted, in part)
+            result.logged = started[0].logged(None)
+    return result
 
 
 def frame_count(recording: Path) -> int:
@@ -207,24 +230,26 @@ def stop_viewer(proc: subprocess.Popen) -> None:
             continue
 
 
-def view(run_into: Callable[[rr.RecordingStream], int], configs: list[PredictorConfig], web: bool,
+def view(run_into: Callable[[rr.RecordingStream], Logged], configs: list[PredictorConfig], web: bool,
          save: Path | None, name: str, echo: Callable[[str], None] = print, memory_limit: str | None = None,
          live: bool = False) -> None:
     """Shared by replay and live: ``run_into(rec)`` logs a session into a viewer (native, or the
     web viewer on 127.0.0.1) or into the .rrd ``save``. ``save`` is written under a temporary
     name: a failed run leaves nothing, an interrupted one (Ctrl-C, SIGTERM) a valid file of the
-    frames done, and then KeyboardInterrupt goes on up. The viewer process is stopped on every
+    frames done (beside ``save`` if it existed, see :func:`saved_rrd`), and then
+    KeyboardInterrupt goes on up. The viewer process is stopped on every
     exit path but one: a native viewer window stays open once its run is complete."""
     rec = new_recording(name)
     blueprint = blueprint_for(configs, live)
     if save is not None:
         try:
-            with saved_rrd(rec, save, blueprint):
-                n = run_into(rec)
+            with saved_rrd(rec, save, blueprint) as saved:
+                logged = run_into(rec)
         except KeyboardInterrupt:
-            echo(f"wrote {save} (interrupted)")
+            kept = "" if saved.path == save else f", {save} is left as it was"
+            echo(f"wrote {saved.path}: what was logged before the interruption{kept}")
             raise
-        echo(f"wrote {save} ({n} frames)")
+        echo(f"wrote {save}: {logged.describe()}")
         return
     proc, url, web_url = start_viewer(web, memory_limit)
     done = False

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import queue
 import threading
+from dataclasses import dataclass
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 
@@ -63,6 +64,25 @@ def _pinhole(intr, image_plane_distance: float) -> rr.Pinhole:
 def box_inside(integrated: np.ndarray | None, reference: np.ndarray, half_sizes: np.ndarray) -> bool:
     """Whether an OTP lies in the box of full size ``2 * half_sizes`` around the reference."""
     return integrated is not None and bool(np.all(np.abs(integrated - reference) <= half_sizes))
+
+
+@dataclass(frozen=True)
+class Logged:
+    """What a run logged: ``frames`` of the ``read`` the source gave (a ``--from/--to`` window
+    leaves some out; None: not known, as in an interrupted run), the first and last as (frame
+    number, sensor time s); None if none."""
+
+    read: int | None
+    frames: int
+    first: tuple[int, float] | None
+    last: tuple[int, float] | None
+
+    def describe(self) -> str:
+        if not self.frames:
+            return f"no frames logged (of {self.read} read)"
+        (f0, t0), (f1, t1) = self.first, self.last
+        of = f" of {self.read}" if self.read not in (None, self.frames) else ""
+        return f"{self.frames}{of} frames, {f0}..{f1} at {t0:.2f}..{t1:.2f} s on the sensor clock"
 
 
 class RerunSink:
@@ -364,6 +384,11 @@ class RerunSink:
             self._columns.scalars(f"plots/time_to_transfer/{part}", step.time_to_transfer_s)
         if self._timing_shown and sf.time_to_transfer_s is not None:
             self._columns.scalars("plots/time_to_transfer/reference", sf.time_to_transfer_s)
+
+    def logged(self, read: int | None) -> Logged:
+        """What this sink logged of the ``read`` frames a source gave."""
+        span = self._span or [None, None]
+        return Logged(read, self._logged, *span)
 
     def _log_limits(self) -> None:
         """The box limits as constant lines from the first frame to the last, in one column each."""
