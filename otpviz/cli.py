@@ -506,7 +506,8 @@ def bench_cmd(
     from otpviz import bench
 
     check_outputs([json_out], (), force)
-    figures = bench.run(dataset, echo=typer.echo, warn=lambda m: typer.echo(m, err=True))
+    echo = (lambda m: typer.echo(m, err=True)) if is_stdout(json_out) else typer.echo  # stdout: the JSON alone
+    figures = bench.run(dataset, echo=echo, warn=lambda m: typer.echo(m, err=True))
     write_output(json_out, lambda: json.dumps(figures, indent=1) + "\n")
 
 
