@@ -77,6 +77,8 @@ def live_cmd(
     playback: Annotated[Optional[Path], typer.Option(
         "--playback", metavar="REC", help="Play this recording (.db3 or .bag) as a camera, on its own clock: frames the "
         "session cannot take in time are lost, as on a D435. Checks that this machine keeps up, without a camera.")] = None,
+    loop: Annotated[bool, typer.Option("--loop", help="With --playback: start again at the end, the frames numbered "
+                                       "and timed on (a long session from a short recording; Ctrl-C stops).")] = False,
     record: Annotated[Optional[Path], typer.Option("--record", metavar="F.db3", help="Also record the camera to this .db3.")] = None,
     web: WebOpt = False,
     save: SaveOpt = None,
@@ -122,7 +124,9 @@ def live_cmd(
     check_viewer(web, save)
 
     # the camera opens first, so "no camera" is said before any viewer starts
-    with LiveSource(LiveConfig(modes=tuple(modes), fps=fps, record_to=record, playback=playback)) as cam:
+    if loop and playback is None:
+        raise UserError("--loop plays a recording again and again: it needs --playback REC")
+    with LiveSource(LiveConfig(modes=tuple(modes), fps=fps, record_to=record, playback=playback, loop=loop)) as cam:
         view(lambda rec: process_camera(cam, rec, configs, mount, initializer, hand, annotation), configs, web, save,
              "live", typer.echo, memory_limit=memory_limit, live=True)
     if cam.lost:

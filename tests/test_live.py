@@ -85,6 +85,25 @@ def test_a_slow_consumer_loses_frames_and_each_frame_says_how_many(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_looping_playback_numbers_and_times_its_frames_on(tmp_path):
+    """--loop: a short recording as a long session, each pass after the last on both clocks."""
+    n = _n_frames(BUNDLED)
+    frames = []
+    with LiveSource(LiveConfig(playback=BUNDLED, loop=True)) as cam:
+        for frame in cam:
+            frames.append((frame.frame_number, frame.timestamp_s, frame.lost_before))
+            if len(frames) + sum(f[2] for f in frames) >= 2 * n + 20:
+                break
+        loops = cam.loops
+    numbers, times, lost = (np.array(c) for c in zip(*frames))
+    assert loops == 2
+    # every step one frame on, or as many as were lost before it: no pass restarts the clocks
+    np.testing.assert_array_equal(np.diff(numbers), 1 + lost[1:])
+    np.testing.assert_allclose(np.diff(times), (1 + lost[1:]) / 30.0, atol=2e-3)
+    assert numbers[-1] - numbers[0] + 1 >= 2 * n + 20
+
+
+@pytest.mark.slow
 def test_the_viewer_counts_what_it_thinned_and_what_was_lost(tmp_path):
     """A viewer made slow on purpose (the sink sleeps on every frame): the background sink thins
     heavy streams while it is behind and never the hand or the OTPs. In the .rrd the frames
@@ -162,4 +181,5 @@ def test_live_refuses_bad_playback_input_in_one_line(tmp_path, otpviz, one_line_
     one_line_error(otpviz("live", "--playback", BUNDLED, "--save", BUNDLED.with_suffix(".json"), "--force"), ".rrd")
     one_line_error(otpviz("live", "--playback", BUNDLED, "--memory-limit", "lots", "--save", tmp_path / "a.rrd"),
                    "--memory-limit", "2GB")
+    one_line_error(otpviz("live", "--loop", "--save", tmp_path / "a.rrd"), "--loop", "--playback")
     assert not list(tmp_path.glob("*.rrd")) and not list(tmp_path.glob(".*"))

@@ -238,10 +238,16 @@ class LiveConfig:
     #: a recording played as a camera: librealsense's real-time playback hands its frames over on
     #: the recording's clock and drops them when the consumer is slow, as a D435 does
     playback: Path | None = None
+    #: a playback starts again at its end, its frames numbered and timed on after the last one:
+    #: a session as long as one likes from a short recording (memory over an hour, say)
+    loop: bool = False
     #: frames the reader holds while the session is busy (a burst): 1 s at 90 fps
     queue_frames: int = 90
 
 
+#: a looping playback's frame number this far below the last one: it started again (a late
+#: frame is a frame or two behind)
+LOOP_BACK_FRAMES = 30
 #: how long the session waits for a frame before it gives up on the camera (s), in waits of WAIT_S
 FRAME_TIMEOUT_S, WAIT_S = 5.0, 0.1
 
@@ -268,6 +274,10 @@ class LiveSource:
         self.device_name = ""
         self.tracked = 0  # frames handed to the session
         self.lost = 0  # frames the camera sent that never reached the session
+        self.loops = 0  # times a looping playback started again
+        self._raw_last: int | None = None  # the last frame number librealsense gave
+        self._shift = (0, 0.0)  # added to a looping playback's frame numbers and times (s)
+        self._last_t = 0.0
 
     def __enter__(self) -> LiveSource:
         rs = _rs()
@@ -277,7 +287,7 @@ class LiveSource:
         if cfg.playback is not None:
             check_recording_file(cfg.playback)
             rc = rs.config()
-            rc.enable_device_from_file(str(cfg.playback), repeat_playback=False)
+            rc.enable_device_from_file(str(cfg.playback), repeat_playback=cfg.loop)
             if not cfg.color:
                 rc.disable_stream(rs.stream.color)
             name = f"{cfg.playback.name} (played as a camera)"
@@ -367,18 +377,23 @@ class LiveSource:
             if not depth:
                 return
             color = frames.get_color_frame() if self.color_intrinsics is not None else None
-            number = depth.get_frame_number()
+            raw, t = depth.get_frame_number(), depth.get_timestamp() / 1000.0
+            if self.config.loop and self._raw_last is not None and raw + LOOP_BACK_FRAMES < self._raw_last:
+                # the playback started again: its frames go on after the last one
+                self.loops += 1
+                self._shift = (self._last_number + 1 - raw, self._last_t + 1.0 / self.fps - t)
+            number, t = raw + self._shift[0], t + self._shift[1]
             if self._last_number is not None and number <= self._last_number:
                 # a repeat, or a frame that came after a later one (real-time playback does that
                 # now and then): the later one counted it as lost, and the tracker would refuse it
                 return
             gap = 0 if self._last_number is None else number - self._last_number - 1
-            self._last_number = number
+            self._last_number, self._last_t, self._raw_last = number, t, raw
             frame = Frame(
                 depth=np.asanyarray(depth.get_data()).copy(),
                 depth_scale=self.depth_scale,
                 intrinsics=self.intrinsics,
-                timestamp_s=depth.get_timestamp() / 1000.0,
+                timestamp_s=t,
                 frame_number=number,
                 arrival_s=arrival,
                 color=(np.asanyarray(color.get_data())[..., ::-1] if self._bgr else np.asanyarray(color.get_data())).copy()
