@@ -205,6 +205,10 @@ def export_figures(recording: Path, workdir: Path) -> dict[str, float]:
     return {"export_x_realtime": frames / 30.0 / elapsed, "export_rrd_mb": out_path.stat().st_size / 1e6}
 
 
+#: otpviz export's last line, "wrote F: N frames, ... (M MB; took S s)": the frames and the export's own
+#: seconds, without the process's start-up
+EXPORT_LINE = re.compile(r": (\d+) frames, .*took ([\d.]+) s\)")
+
 #: the synthetic suite's longest scenario (5.4 s): the export targets are for recordings of 5 s or more
 EXPORT_SCENARIO = "wave"
 
@@ -228,10 +232,9 @@ def long_export_figures(workdir: Path) -> dict[str, float]:
         elapsed = time.perf_counter() - t0
         if proc.returncode != 0:
             raise RuntimeError(f"otpviz export failed: {proc.stderr.strip().splitlines()[-1:]}")
-        # "wrote F: N frames in S s, ..." (the export itself, without the process's start-up)
-        found = re.search(r"(\d+) frames in ([\d.]+) s", proc.stdout)
+        found = EXPORT_LINE.search(proc.stdout)
         if found is None:
-            raise RuntimeError(f"otpviz export printed no 'N frames in S s' line: {proc.stdout.strip().splitlines()[-1:]}")
+            raise RuntimeError(f"otpviz export printed no 'N frames, ... took S s' line: {proc.stdout.strip().splitlines()[-1:]}")
         frames, inner = found.groups()
         seconds = int(frames) / 30.0
         key = f"{w}x{h}_{names[0]}"
@@ -249,16 +252,19 @@ def live_figures(workdir: Path) -> dict[str, float]:
     """``otpviz live --playback`` as a user runs it, every configuration, the sink writing an
     .rrd: a 5.4 s handover rendered at LIVE_FPS, played as a camera at each of LIVE_MODES. Read
     back from the .rrd: the share of the recording's frames tracked and logged (hand, OTPs,
-    states), the share logged with their depth image, and the delay from a frame's arrival to
-    its observation (median, p95, ms)."""
+    states), the depth images logged per second of recording (live logs them at most
+    ``LIVE_HEAVY_HZ`` a second), and the delay from a frame's arrival to its observation
+    (median, p95, ms)."""
     from otpviz.geometry import Intrinsics
     from otpviz.sources.synthetic import scenario_motion, write_recording
 
     out: dict[str, float] = {}
     m = scenario_motion(EXPORT_SCENARIO, float(LIVE_FPS), 0)
     for w, h in LIVE_MODES:
+        write_recording(m, workdir / f"live_{w}x{h}.db3", Intrinsics.d435_depth(w, h), LIVE_FPS, seed=0)
+    os.sync()  # a recording as a user has it, on disk: not half a gigabyte being written back while it plays
+    for w, h in LIVE_MODES:
         rec, rrd = workdir / f"live_{w}x{h}.db3", workdir / f"live_{w}x{h}.rrd"
-        write_recording(m, rec, Intrinsics.d435_depth(w, h), LIVE_FPS, seed=0)
         cmd = [sys.executable, "-m", "otpviz", "live", "--playback", str(rec), "-c", "all", "--save", str(rrd)]
         proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, CI="1"))
         if proc.returncode != 0:
@@ -267,7 +273,7 @@ def live_figures(workdir: Path) -> dict[str, float]:
         delays = np.array([v for v in rows["/plots/delay_ms"]])
         key = f"live_{w}x{h}_{LIVE_FPS}fps"
         out[f"{key}_tracked_share"] = len(rows["/world/hand/position"]) / len(m.t)
-        out[f"{key}_depth_logged_share"] = len(rows["/world/camera/depth"]) / len(m.t)
+        out[f"{key}_depth_logged_fps"] = len(rows["/world/camera/depth"]) / (len(m.t) / LIVE_FPS)
         out[f"{key}_delay_ms_median"] = float(np.median(delays))
         out[f"{key}_delay_ms_p95"] = float(np.percentile(delays, 95))
     return out
@@ -348,8 +354,8 @@ def run(dataset: Path | None = DEV_SET, echo=print, warn=print) -> dict[str, flo
         for w, h in LIVE_MODES:
             key = f"live_{w}x{h}_{LIVE_FPS}fps"
             echo(f"  {w}x{h}: {100 * out[f'{key}_tracked_share']:.1f} % of frames tracked and logged, "
-                 f"{100 * out[f'{key}_depth_logged_share']:.1f} % with depth, delay median {out[f'{key}_delay_ms_median']:.1f} ms, "
-                 f"p95 {out[f'{key}_delay_ms_p95']:.1f} ms   (targets >= 99 %, >= 33 %, p95 <= 11 ms)")
+                 f"depth at {out[f'{key}_depth_logged_fps']:.1f} fps, delay median {out[f'{key}_delay_ms_median']:.1f} ms, "
+                 f"p95 {out[f'{key}_delay_ms_p95']:.1f} ms   (targets >= 99 %, >= 30 fps, p95 <= 11 ms)")
     return out
 
 

@@ -54,7 +54,8 @@ def replay_cmd(
     config: ConfigOpt = None,
     web: WebOpt = False,
     save: SaveOpt = None,
-    realtime: Annotated[bool, typer.Option("--realtime", help="Pace the replay to the recorded timestamps.")] = False,
+    realtime: Annotated[bool, typer.Option("--realtime", help="Pace the replay to the recorded timestamps and log as live does "
+                                          "(depth, color and clouds at up to 30 a second, thinned when the viewer falls behind).")] = False,
     force: ForceOpt = False,
 ) -> None:
     """Replay a recording through tracker and predictors into the Rerun viewer."""
@@ -93,13 +94,15 @@ def live_cmd(
         metavar="WxH", help="Depth resolution (a D435 mode). Default: 848x480 where the camera offers it, else 640x480.")] = None,
     fps: RateOpt = 30,
     memory_limit: Annotated[str, typer.Option(
-        "--memory-limit", metavar="SIZE", help="The viewer's memory limit (rerun's --memory-limit): past it the viewer "
-        "drops the oldest data, so an hour of live stays bounded.")] = "2GB",
+        "--memory-limit", metavar="SIZE", help="The viewer's memory limit (rerun's --memory-limit; with --web also its "
+        "server's): past it the viewer drops the oldest data, so an hour of live stays bounded. Its caches "
+        "of decoded images come on top: with 2GB the viewer held at 3.5-3.9 GB at 848x480.")] = "2GB",
     force: ForceOpt = False,
 ) -> None:
     """View a live D435 (or a recording played as one): tracker and predictors, in the Rerun viewer.
-    Every frame the camera delivers is tracked; when the viewer falls behind, depth, color and
-    point clouds are thinned, never the hand, the OTPs or the states."""
+    Every frame the camera delivers is tracked and logged; depth, color and point clouds are shown
+    at up to 30 a second (--record keeps every frame), and thinned further when the viewer falls
+    behind, never the hand, the OTPs or the states."""
     from otpviz.prediction.configs import resolve_configs
     from otpviz.sources.annotations import sidecar_path
     from otpviz.sources.realsense import LiveConfig, LiveSource

@@ -7,6 +7,7 @@ imports a sink, and sinks live in ``evaluation/`` and ``viz/``.
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Protocol
@@ -137,12 +138,23 @@ def build_session(
     return Session(tracker, configs, annotation, body=BodyTracker(mount, robot_m=robot, chest_height_m=chest))
 
 
-def run(source: Iterable[Frame], session: Session, sinks: list, on_progress=None) -> int:
+def run(source: Iterable[Frame], session: Session, sinks: list, on_progress=None,
+        waiting: threading.Event | None = None) -> int:
     """Drive ``session`` over ``source`` into ``sinks`` until the source ends; returns the
-    number of frames read. Ctrl-C ends the run early; sinks are always closed."""
+    number of frames read. ``waiting``, if given, is set while the session waits for its next
+    frame (a sink logging behind the session takes its turn then). Ctrl-C ends the run early;
+    sinks are always closed."""
     n = 0
+    frames = iter(source)
     try:
-        for frame in source:
+        while True:
+            if waiting is not None:
+                waiting.set()
+            frame = next(frames, None)
+            if waiting is not None:
+                waiting.clear()
+            if frame is None:
+                break
             n += 1
             for sf in session.process(frame):
                 for sink in sinks:

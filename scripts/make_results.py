@@ -184,7 +184,7 @@ def write_bench(dev: Path, tmp: Path) -> None:
              f"while it predicts), `paper`'s {figures['predictor_update_ms_median']:.3f} ms. "
              f"`otpviz live --playback` of a 90 fps recording, every configuration, into an .rrd: "
              + "; ".join(f"{w}×{h} {100 * figures[f'live_{w}x{h}_90fps_tracked_share']:.1f} % of frames tracked, "
-                         f"{100 * figures[f'live_{w}x{h}_90fps_depth_logged_share']:.0f} % with depth, delay median "
+                         f"depth at {figures[f'live_{w}x{h}_90fps_depth_logged_fps']:.0f} fps, delay median "
                          f"{figures[f'live_{w}x{h}_90fps_delay_ms_median']:.1f} ms, p95 "
                          f"{figures[f'live_{w}x{h}_90fps_delay_ms_p95']:.0f} ms" for w, h in ((424, 240), (640, 480), (848, 480)))
              + ".")

@@ -3,9 +3,11 @@
 the logging that runs behind the session, and what the viewer says was lost or thinned."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -137,6 +139,108 @@ def test_the_viewer_counts_what_it_thinned_and_what_was_lost(tmp_path):
     assert len(thinned) == n and len(hands) == n and len(otps) == n
     assert n - len(depth_frames) == sink.thinned == max(v[0] for v in thinned.values())
     assert max(v[0] for v in lost.values()) == cam.lost
+
+
+@pytest.mark.parametrize("fps, every", [(90, 3), (60, 2), (30, 1)])
+def test_live_heavy_streams_are_due_at_30_a_second_on_the_sensor_clock(fps, every):
+    """At 90 fps every third frame logs its depth, color and clouds, at 60 every second, at 30
+    all; a frame up to 2 ms early on a jittery clock is still the one due."""
+    from otpviz.viz.rerun_sink import LIVE_HEAVY_HZ, heavy_due
+
+    rng = np.random.default_rng(0)
+    times = 5.0 + np.arange(3 * fps) / fps + rng.uniform(-0.0015, 0.0015, 3 * fps)
+    due, next_s = [], None
+    for t in times:
+        d, next_s = heavy_due(float(t), next_s, 1.0 / LIVE_HEAVY_HZ)
+        due.append(d)
+    assert np.flatnonzero(due).tolist() == list(range(0, 3 * fps, every))
+
+
+def test_live_heavy_streams_keep_30_a_second_at_a_rate_that_is_no_multiple_and_after_a_gap():
+    """At 45 fps the grid keeps 30 a second on average (two of every three frames); after frames
+    lost for more than a period the next frame is due and the grid starts from it."""
+    from otpviz.viz.rerun_sink import heavy_due
+
+    period, due, next_s = 1 / 30, [], None
+    times = [k / 45 for k in range(90)] + [3.0 + k / 45 for k in range(9)]  # then 1 s lost
+    for t in times:
+        d, next_s = heavy_due(t, next_s, period)
+        due.append(d)
+    assert sum(due[:90]) == 60
+    assert due[90:] == [True, False, True, True, False, True, True, False, True]  # on a grid from 3.0 s
+
+
+def test_the_background_sink_logs_while_the_session_waits_and_when_its_queue_is_full():
+    """The logging thread takes its turns while the session waits for a frame; a session that
+    never waits still gets its frames logged when the queue is full (the session then waits for
+    the logging), and close logs everything queued."""
+    from otpviz.session import run
+    from otpviz.viz.rerun_sink import BackgroundSink
+
+    class Recorder:
+        def __init__(self):
+            self.frames, self.closed, self.nice = [], False, []
+            self.yield_point = lambda: None
+
+        def on_frame(self, sf, behind=False):
+            self.frames.append(sf)
+            self.nice.append(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
+
+        def close(self):
+            self.closed = True
+
+    sink = Recorder()
+    background = BackgroundSink(sink, capacity=2, turn_wait_s=60.0)
+    background.on_frame("a")
+    time.sleep(0.3)
+    assert sink.frames == []  # the session has not waited yet
+    background.session_waiting.set()
+    wait_until(lambda: sink.frames == ["a"], 10, "the frame to be logged")
+    background.session_waiting.clear()
+    for sf in "bcdef":  # a queue of 2: the session waits for the logging, which logs meanwhile
+        background.on_frame(sf)
+    background.close()
+    assert "".join(sink.frames) == "abcdef" and sink.closed
+    if sys.platform == "linux":  # the logging thread gives way to the session on the CPU too
+        assert min(sink.nice) >= min(19, os.getpriority(os.PRIO_PROCESS, os.getpid()) + 10)
+
+    class Session:  # run() says the session waits while it reads the source, and only then
+        def __init__(self):
+            self.process = lambda frame: [waiting.is_set()]
+            self.flush = lambda: []
+
+    waiting, seen = threading.Event(), []
+
+    def source():
+        for k in range(3):
+            seen.append(waiting.is_set())
+            yield k
+
+    out = Recorder()
+    assert run(source(), Session(), [out], waiting=waiting) == 3
+    assert seen == [True] * 3 and out.frames == [False] * 3
+
+
+@pytest.mark.slow
+def test_live_at_90_fps_logs_every_frame_and_depth_at_30_a_second(tmp_path, otpviz):
+    """A 90 fps recording played as a camera: every frame delivered is tracked and logged (its
+    delay plotted), and depth every 1/30 s on the sensor clock."""
+    from otpviz.geometry import Intrinsics
+    from otpviz.sources.realsense import RecordingWriter
+
+    rec, out, fps, n = tmp_path / "wall90.db3", tmp_path / "live.rrd", 90, 90
+    with RecordingWriter(rec, Intrinsics.d435_depth(424, 240), fps) as w:
+        for k in range(n):
+            w.write(np.full((240, 424), 2000, np.uint16), k / fps, k, np.zeros((240, 424, 3), np.uint8))
+    proc = otpviz("live", "--playback", rec, "--save", out)
+    assert proc.returncode == 0, proc.stderr
+    delays = _per_frame(out, "/plots/delay_ms", "Scalars:scalars")
+    lost = _per_frame(out, "/plots/frames/lost", "Scalars:scalars")
+    depth = sorted(_per_frame(out, "/world/camera/depth", "EncodedDepthImage:blob"))
+    assert len(delays) + max(v[0] for v in lost.values()) == n
+    assert np.all(np.diff(depth) >= 3) and len(depth) >= len(delays) // 3 - 1
+    if len(delays) == n:  # no frame lost: exactly the frames due
+        assert depth == list(range(0, n, 3))
 
 
 @pytest.mark.slow

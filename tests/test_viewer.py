@@ -35,8 +35,10 @@ def export_rrd(tmp_path_factory):
     out = tmp_path_factory.mktemp("export") / "bundled.rrd"
     proc = otpviz("export", BUNDLED, "-o", out, "-c", "fix+lin+tf", "-c", "fix")
     assert proc.returncode == 0, proc.stderr
-    # otpviz bench reads its speed from this line
     assert re.search(rf"wrote .*: {n_frames()} frames, 0..{n_frames() - 1} at 0.00..2.90 s on the sensor clock", proc.stdout), proc.stdout
+    from otpviz.bench import EXPORT_LINE  # otpviz bench reads the export's speed from this line
+
+    assert EXPORT_LINE.search(proc.stdout).group(1) == str(n_frames()), proc.stdout
     return out
 
 

@@ -103,7 +103,9 @@ def process_recording(
     with RecordingSource(recording, realtime=realtime) as source:
         if on_start is not None:
             on_start(sink)
-        read = run(source, session, [BackgroundSink(sink) if realtime else sink], on_progress=on_progress)
+        logger = BackgroundSink(sink) if realtime else sink
+        read = run(source, session, [logger], on_progress=on_progress,
+                   waiting=logger.session_waiting if realtime else None)
     return sink.logged(read)
 
 
@@ -118,7 +120,8 @@ def process_camera(cam, rec: rr.RecordingStream, configs: list[PredictorConfig],
     session = build_session(configs, annotation, mount=mount, initializer=initializer, hand=hand)
     sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(cam.device_name, configs, annotation),
                      live=True)
-    return sink.logged(run(cam, session, [BackgroundSink(sink)]))
+    logger = BackgroundSink(sink)
+    return sink.logged(run(cam, session, [logger], waiting=logger.session_waiting))
 
 
 @dataclass
@@ -190,7 +193,8 @@ def rerun_executable() -> str:
 
 def start_viewer(web: bool, memory_limit: str | None = None) -> tuple[subprocess.Popen, str, str | None]:
     """Start a viewer bound to 127.0.0.1 (dropping its oldest data past ``memory_limit``, e.g.
-    ``2GB``). Returns (process, gRPC url to log to, web url or None)."""
+    ``2GB``; for the web viewer, its server too, which keeps what was logged for browsers that
+    connect later). Returns (process, gRPC url to log to, web url or None)."""
     grpc_port = free_port()
     args = [rerun_executable(), "--bind", "127.0.0.1", "--port", str(grpc_port)]
     if memory_limit is not None:
@@ -199,6 +203,8 @@ def start_viewer(web: bool, memory_limit: str | None = None) -> tuple[subprocess
     if web:
         web_port = free_port()
         args += ["--serve-web", "--web-viewer-port", str(web_port)]
+        if memory_limit is not None:
+            args += ["--server-memory-limit", memory_limit]
         web_url = f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp://127.0.0.1:{grpc_port}/proxy"
     # its own process group: the `rerun` entry point starts the viewer binary as a child, and
     # stopping the group stops both

@@ -8,10 +8,13 @@ Depth (lossless PNG) and color (JPEG) are encoded on a worker thread (:class:`Im
 
 from __future__ import annotations
 
+import os
 import queue
+import sys
 import threading
-from dataclasses import dataclass
 from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import cv2
@@ -43,12 +46,24 @@ TRAIL_FRAMES = 45
 
 
 JPEG_QUALITY = 80  # color is logged as JPEG
-#: depth is logged as 16-bit PNG, lossless, run-length deflate at level 1: on a 424x240 render
-#: 66 kB a frame in 3.6 ms (deflate's default strategy 71 kB; level 6 3 % smaller in 9 ms; raw in
-#: rerun's compressed chunks about 90 kB). RVL in numpy would be 53 kB but costs 4.4 ms holding
-#: the GIL, where OpenCV releases it
-PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+#: depth is logged as 16-bit PNG, lossless, run-length deflate at level 1 on the "up" filter (each
+#: row less the one above): on the 90 fps wave render 68 kB a frame in 2.3 ms at 424x240, 238 kB in
+#: 7.7 ms at 848x480 (libpng choosing a filter per row: 4 % smaller in twice the time; deflate's
+#: default strategy 71 kB; level 6 3 % smaller in 9 ms; raw in rerun's compressed chunks about
+#: 90 kB). RVL in numpy would be 53 kB but costs 4.4 ms holding the GIL, where OpenCV releases it
+PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE,
+              cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
 ENCODE_MAX_PENDING = 8  # frames waiting for the encoder before the session waits for it
+#: the nice value the logging and encoding threads add to theirs: with the CPU short, the session
+#: goes first (live at 90 fps, 640x480 and 848x480, every configuration: p95 delay 7-15 ms at the
+#: same priority, 6-11 ms with this)
+LOGGING_NICE = 10
+#: a live session logs depth, color and the point clouds at most this often (per second on the
+#: sensor clock), the hand, the OTPs and the plots for every frame: at 90 fps the images of every
+#: frame cost a 2-core machine the tracker's frames (a 16-bit PNG at 848x480 takes 5-12 ms)
+LIVE_HEAVY_HZ = 30.0
+#: camera clock jitter a frame may arrive early by and still be the one due for its heavy streams (s)
+HEAVY_SLACK_S = 0.002
 #: (name, half sizes in m) of the precision boxes drawn around the reference OTP
 BOXES = (("coarse", COARSE_BOX_M / 2), ("fine", np.full(3, FINE_BOXES_M[0] / 2)))
 #: (name, full sizes in m) of the box limits drawn as lines in the error plots
@@ -59,6 +74,17 @@ def _pinhole(intr, image_plane_distance: float) -> rr.Pinhole:
     return rr.Pinhole(focal_length=[intr.fx, intr.fy], principal_point=[intr.ppx, intr.ppy],
                       resolution=[intr.width, intr.height], camera_xyz=rr.ViewCoordinates.RDF,
                       image_plane_distance=image_plane_distance)
+
+
+def heavy_due(t_s: float, next_s: float | None, period_s: float) -> tuple[bool, float | None]:
+    """Whether the frame at ``t_s`` (sensor clock, s) logs its heavy streams when they are due
+    every ``period_s``, and when they are due next. On a grid from the first frame, so that a
+    camera whose rate is not a multiple of 1/period_s still logs at 1/period_s on average; after a
+    gap of more than a period the grid starts again."""
+    if next_s is not None and t_s < next_s - HEAVY_SLACK_S:
+        return False, next_s
+    base = next_s if next_s is not None and t_s - next_s < period_s else t_s
+    return True, base + period_s
 
 
 def box_inside(integrated: np.ndarray | None, reference: np.ndarray, half_sizes: np.ndarray) -> bool:
@@ -102,7 +128,8 @@ class RerunSink:
         bound); ``every``: the heavy streams (depth, color, the body's and the hand region's
         points) only on every ``every``-th logged frame, never the predictions. ``live``: a
         camera (or a recording played as one) that can lose frames: every frame also plots the
-        frames lost before tracking and the frames whose heavy streams were thinned."""
+        frames lost before tracking and the frames whose heavy streams were thinned, and the
+        heavy streams are logged at most LIVE_HEAVY_HZ times a second."""
         if every < 1:
             raise ValueError(f"every must be at least 1, got {every}")
         self.rec, self.configs, self.mount = rec, configs, mount
@@ -111,6 +138,10 @@ class RerunSink:
         self.lost = self.thinned = 0  # frames lost before tracking; frames logged without heavy streams
         self._behind = False
         self._heavy = True  # whether this frame logs the heavy streams
+        self._heavy_next_s: float | None = None  # live: when the heavy streams are due next (sensor clock)
+        #: called between the parts of a frame's logging: a sink behind the session waits there
+        #: for its turn (:class:`BackgroundSink`)
+        self.yield_point: Callable[[], object] = lambda: None
         #: each configuration's entity path part: names such as fix+lin+tf are escaped
         self._part = {name: rr.escape_entity_path_part(name) for name in configs}
         self._span: list[tuple[int, float]] = []  # (frame, sensor time) of the first and last frame
@@ -126,7 +157,7 @@ class RerunSink:
         self._box_states: dict[tuple[str, str], str] = {}  # (configuration, box) -> the state last logged
         self._on_reach = False  # whether the frames are on the reach timeline
         self._encoder = ImageEncoder(rec)
-        self._columns = ColumnBatch(rec)
+        self._columns = ColumnBatch(rec, lambda: self.yield_point())
         self._depth_style_done = False
 
     # -- static ------------------------------------------------------------------------------
@@ -175,6 +206,8 @@ class RerunSink:
         if (lo is not None and sf.observation.t < lo) or (hi is not None and sf.observation.t > hi):
             return
         self._heavy = self._logged % self.every == 0 and not behind
+        if self._heavy and self.live:
+            self._heavy, self._heavy_next_s = heavy_due(sf.observation.t, self._heavy_next_s, 1.0 / LIVE_HEAVY_HZ)
         self._logged += 1
         if not self._static_done:
             self._log_static(sf)
@@ -193,6 +226,7 @@ class RerunSink:
         self._log_body(sf)
         self._log_hand(sf)
         for name in self.configs:
+            self.yield_point()
             self._log_config(sf, name)
         self._log_timing(sf)
         self._log_events(sf)
@@ -446,8 +480,8 @@ class ColumnBatch:
     (about 70 calls a frame with every configuration, each some 50-100 µs of Python and GIL).
     The viewer shows them up to COLUMN_BATCH_S late; everything else is logged as it comes."""
 
-    def __init__(self, rec: rr.RecordingStream) -> None:
-        self.rec = rec
+    def __init__(self, rec: rr.RecordingStream, yield_point: Callable[[], object] = lambda: None) -> None:
+        self.rec, self.yield_point = rec, yield_point
         self._times: list[dict] = []
         self._rows: dict[str, tuple[str, list[int], list[np.ndarray]]] = {}  # path -> (kind, frames, values)
 
@@ -475,6 +509,7 @@ class ColumnBatch:
     def flush(self) -> None:
         indexes_of: dict[tuple[int, ...], list] = {}  # most entities share one set of frames: their columns too
         for path, (kind, frames, values) in self._rows.items():
+            self.yield_point()  # a flush is some 25 ms of Python: the session goes first
             indexes = indexes_of.get(tuple(frames))
             if indexes is None:
                 indexes = indexes_of[tuple(frames)] = self._indexes(frames)
@@ -514,7 +549,7 @@ class ImageEncoder:
         if depth is None and color is None:
             return
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="otpviz-encode")
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="otpviz-encode", initializer=yield_cpu)
         self._pending.append((times, self._pool.submit(_encode, depth, color)))
         logged = False
         while self._pending and (self._pending[0][1].done() or len(self._pending) > ENCODE_MAX_PENDING):
@@ -555,6 +590,19 @@ def set_times(rec: rr.RecordingStream, times: dict[str, tuple[str, float] | None
             rec.disable_timeline(name)
         else:
             rec.set_time(name, **{when[0]: when[1]})
+
+
+def yield_cpu() -> None:
+    """Lower the calling thread's CPU priority by LOGGING_NICE, so that on a busy machine the
+    session's threads run first (Linux, where a thread has a nice value of its own; elsewhere
+    nothing)."""
+    if sys.platform != "linux":
+        return
+    try:
+        me = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, me, min(19, os.getpriority(os.PRIO_PROCESS, me) + LOGGING_NICE))
+    except OSError:  # not permitted: the logging runs at the session's priority
+        pass
 
 
 def _encode(depth: np.ndarray | None, color: np.ndarray | None) -> tuple[bytes | None, bytes | None]:
@@ -606,15 +654,25 @@ def describe_event(e: Event, step) -> str:
     return "end of prediction: hand moving away"
 
 
+#: the longest a background sink waits for the session to wait for a frame before it logs anyway (s)
+TURN_WAIT_S = 0.05
+
+
 class BackgroundSink:
     """A sink that logs on a thread of its own behind a bounded queue, so that logging never
-    holds the session back. While more than ``thin_at`` frames wait, the frames taken from the
-    queue leave the heavy streams out (depth, color, the point clouds, the hand region): the
-    hand, the OTPs, the boxes, the states and the events are logged for every frame. Only a
-    full queue (the viewer cannot keep up even with those) makes the session wait."""
+    holds the session back. The two share the GIL, and a thread that wants it gets it only every
+    5 ms: the logging takes its turns while the session waits for its next frame
+    (``session_waiting``, set by :func:`otpviz.session.run`), between the parts of a frame (at
+    most TURN_WAIT_S late, for a session that never waits). While more than ``thin_at`` frames
+    wait, the frames taken from the queue leave the heavy streams out (depth, color, the point
+    clouds, the hand region): the hand, the OTPs, the boxes, the states and the events are
+    logged for every frame. Only a full queue (the viewer cannot keep up even with those) makes
+    the session wait."""
 
-    def __init__(self, sink: RerunSink, capacity: int = 900, thin_at: int = 8) -> None:
+    def __init__(self, sink: RerunSink, capacity: int = 900, thin_at: int = 8, turn_wait_s: float = TURN_WAIT_S) -> None:
         self.sink, self.thin_at = sink, thin_at
+        self.session_waiting = threading.Event()
+        sink.yield_point = lambda: self.session_waiting.wait(turn_wait_s)
         self._queue: queue.Queue = queue.Queue(maxsize=capacity)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._work, name="otpviz-log", daemon=True)
@@ -624,18 +682,27 @@ class BackgroundSink:
         self._raise()
         while self._thread.is_alive():  # a full queue waits, unless the logging thread has died
             try:
-                self._queue.put(sf, timeout=0.1)
+                self._queue.put_nowait(sf)
                 return
             except queue.Full:
-                continue
+                self.session_waiting.set()  # the session waits for the logging: its turn
+                try:
+                    self._queue.put(sf, timeout=0.1)
+                    return
+                except queue.Full:
+                    continue
+                finally:
+                    self.session_waiting.clear()
         self._raise()
 
     def _work(self) -> None:
+        yield_cpu()
         while True:
             sf = self._queue.get()
             if sf is None:
                 return
             try:
+                self.sink.yield_point()
                 self.sink.on_frame(sf, behind=self._queue.qsize() > self.thin_at)
             except BaseException as exc:  # raised in the session's thread
                 self._error = exc
@@ -648,6 +715,7 @@ class BackgroundSink:
     def close(self) -> None:
         """Log every frame still queued, then close the sink (also after Ctrl-C: the file keeps
         what was processed)."""
+        self.session_waiting.set()  # the session is done: nothing to wait for
         if self._thread.is_alive():
             self._queue.put(None)
             self._thread.join()
