@@ -95,8 +95,8 @@ def live_cmd(
     fps: RateOpt = 30,
     memory_limit: Annotated[str, typer.Option(
         "--memory-limit", metavar="SIZE", help="The viewer's memory limit (rerun's --memory-limit; with --web also its "
-        "server's): past it the viewer drops the oldest data, so an hour of live stays bounded. Its caches "
-        "of decoded images come on top: with 2GB the viewer held at 3.5-3.9 GB at 848x480.")] = "2GB",
+        "server's): past it the viewer drops the oldest data, so an hour of live stays bounded. The limit "
+        "bounds rerun's store: the viewer process held 1.5-1.8 GB above it at 848x480 (3.5-3.9 GB with 2GB).")] = "2GB",
     force: ForceOpt = False,
 ) -> None:
     """View a live D435 (or a recording played as one): tracker and predictors, in the Rerun viewer.

@@ -221,6 +221,40 @@ def test_the_background_sink_logs_while_the_session_waits_and_when_its_queue_is_
     assert seen == [True] * 3 and out.frames == [False] * 3
 
 
+def test_a_frame_queued_behind_the_logging_lets_its_images_go():
+    """While the logging is behind, a queued frame keeps no depth or color (a slow viewer must not
+    hold 2 MB a frame), and it is logged as thinned."""
+    from otpviz.geometry import Intrinsics
+    from otpviz.session import SessionFrame
+    from otpviz.types import Frame, HandObservation, TrackStatus
+    from otpviz.viz.rerun_sink import BackgroundSink
+
+    class Recorder:
+        def __init__(self):
+            self.got = []
+            self.yield_point = lambda: None
+
+        def on_frame(self, sf, behind=False):
+            self.got.append((sf.frame.depth.size, sf.observation.frame.depth.size, sf.frame.color is None, behind))
+
+        def close(self):
+            pass
+
+    def session_frame(k):
+        frame = Frame(np.ones((480, 848), np.uint16), 0.001, Intrinsics.d435_depth(848, 480), k / 90, k, 0.0,
+                      color=np.zeros((480, 848, 3), np.uint8))
+        return SessionFrame(k, frame, HandObservation(k / 90, k, TrackStatus.LOST, frame=frame), {})
+
+    sink = Recorder()
+    background = BackgroundSink(sink, thin_at=0, turn_wait_s=60.0)  # the logging waits: frames pile up
+    for k in range(4):
+        background.on_frame(session_frame(k))
+    background.close()
+    full, light = (480 * 848, 480 * 848, False), (0, 0, True)
+    assert sink.got[0][:3] == full and sink.got[-1] == (*light, True)  # the first was queued before any other
+    assert all(g[:3] == full or g == (*light, True) for g in sink.got)
+
+
 @pytest.mark.slow
 def test_live_at_90_fps_logs_every_frame_and_depth_at_30_a_second(tmp_path, otpviz):
     """A 90 fps recording played as a camera: every frame delivered is tracked and logged (its

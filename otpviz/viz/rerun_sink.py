@@ -8,6 +8,7 @@ Depth (lossless PNG) and color (JPEG) are encoded on a worker thread (:class:`Im
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import queue
 import sys
@@ -654,6 +655,14 @@ def describe_event(e: Event, step) -> str:
     return "end of prediction: hand moving away"
 
 
+def without_images(sf: SessionFrame) -> SessionFrame:
+    """``sf`` with its frame's depth and color let go (a frame whose heavy streams are thinned)."""
+    if sf.frame is None:
+        return sf
+    light = dataclasses.replace(sf.frame, depth=np.empty((0, 0), sf.frame.depth.dtype), color=None)
+    return dataclasses.replace(sf, frame=light, observation=dataclasses.replace(sf.observation, frame=light))
+
+
 #: the longest a background sink waits for the session to wait for a frame before it logs anyway (s)
 TURN_WAIT_S = 0.05
 
@@ -666,8 +675,9 @@ class BackgroundSink:
     most TURN_WAIT_S late, for a session that never waits). While more than ``thin_at`` frames
     wait, the frames taken from the queue leave the heavy streams out (depth, color, the point
     clouds, the hand region): the hand, the OTPs, the boxes, the states and the events are
-    logged for every frame. Only a full queue (the viewer cannot keep up even with those) makes
-    the session wait."""
+    logged for every frame; a frame queued behind more than ``thin_at`` lets its depth and color
+    go at once, so that a slow viewer costs the queue about 50 kB a frame, not 2 MB (848x480 with
+    color). Only a full queue (the viewer cannot keep up even with those) makes the session wait."""
 
     def __init__(self, sink: RerunSink, capacity: int = 900, thin_at: int = 8, turn_wait_s: float = TURN_WAIT_S) -> None:
         self.sink, self.thin_at = sink, thin_at
@@ -680,14 +690,16 @@ class BackgroundSink:
 
     def on_frame(self, sf: SessionFrame) -> None:
         self._raise()
+        behind = self._queue.qsize() > self.thin_at
+        item = (without_images(sf) if behind else sf, behind)
         while self._thread.is_alive():  # a full queue waits, unless the logging thread has died
             try:
-                self._queue.put_nowait(sf)
+                self._queue.put_nowait(item)
                 return
             except queue.Full:
                 self.session_waiting.set()  # the session waits for the logging: its turn
                 try:
-                    self._queue.put(sf, timeout=0.1)
+                    self._queue.put(item, timeout=0.1)
                     return
                 except queue.Full:
                     continue
@@ -698,12 +710,13 @@ class BackgroundSink:
     def _work(self) -> None:
         yield_cpu()
         while True:
-            sf = self._queue.get()
-            if sf is None:
+            item = self._queue.get()
+            if item is None:
                 return
+            sf, queued_behind = item
             try:
                 self.sink.yield_point()
-                self.sink.on_frame(sf, behind=self._queue.qsize() > self.thin_at)
+                self.sink.on_frame(sf, behind=queued_behind or self._queue.qsize() > self.thin_at)
             except BaseException as exc:  # raised in the session's thread
                 self._error = exc
                 return
