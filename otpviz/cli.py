@@ -41,8 +41,22 @@ WorkersOpt = Annotated[Optional[int], typer.Option(
 SchedulerOpt = Annotated[Optional[str], typer.Option(
     metavar="ADDRESS", help="Run on this Dask scheduler (tcp://host:8786) instead of local workers.")]
 RecordingArg = Annotated[
-    Optional[Path], typer.Argument(metavar="RECORDING", help="A .db3 or .bag recording. Default: the bundled one.")
+    Optional[Path], typer.Argument(metavar="RECORDING", help="A .db3 or .bag recording, or an .rrd otpviz wrote (a report "
+                                   "re-runs from the file alone). Default: the bundled one.")
 ]
+
+
+def recorded_arg(recording: Path | None) -> Path:
+    """A recording or a report to read (default: the bundled recording); says when a report's
+    depth leaves frames out, which a re-run cannot track."""
+    from otpviz.sources.recorded import check_recorded_file, recorded_gaps
+
+    src = recording_arg(recording)
+    check_recorded_file(src)
+    gaps = recorded_gaps(src)
+    if gaps:
+        typer.echo(f"otpviz: warning: {gaps}", err=True)
+    return src
 
 
 # -- the commands, in the README's order ---------------------------------------------------------
@@ -61,15 +75,16 @@ def replay_cmd(
     """Replay a recording through tracker and predictors into the Rerun viewer."""
     from otpviz.prediction.configs import resolve_configs
     from otpviz.viz.app import process_recording, view
+    from otpviz.viz.beside import beside_names
 
     from otpviz.sources.annotations import sidecar_path
 
     configs = resolve_configs(config)
-    src = recording_arg(recording)
+    src = recorded_arg(recording)
     check_rrd(save, "--save", [src, sidecar_path(src)], force)
     check_viewer(web, save)
     view(lambda rec: process_recording(src, rec, configs, realtime=realtime), configs, web, save, src.stem, typer.echo,
-         live=realtime)
+         live=realtime, beside=beside_names(src))
 
 
 @command("live")
@@ -139,7 +154,8 @@ def live_cmd(
 
 @command("export")
 def export_cmd(
-    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="A .db3 or .bag recording (its .json sidecar beside it, if any).")],
+    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="A .db3 or .bag recording (its .json sidecar beside it, "
+                                              "if any), or an .rrd otpviz wrote.")],
     out: Annotated[Path, typer.Option("--out", "-o", metavar="F.rrd", help="The .rrd file to write.")],
     config: ConfigOpt = None,
     start: Annotated[Optional[float], typer.Option("--from", metavar="S", help="Log from this time on the recording's clock (s).")] = None,
@@ -149,26 +165,34 @@ def export_cmd(
 ) -> None:
     """Track, predict and write everything to an .rrd (blueprint, versions and configs inside).
     Ctrl-C keeps a valid .rrd of the frames done. --from/--to cut a time window (tracking still
-    runs from the start) and --every thins the heavy streams, for small bug reports."""
+    runs from the start) and --every thins the heavy streams, for small bug reports.
+
+    The .rrd is itself a source (a report that replays: export, replay and eval take it). Its size
+    with one configuration (every one): 2.8 (3.3) MB a second at 424x240, 6.6 (7.1) at 640x480,
+    8.3 (8.7) at 848x480. The smallest report that re-runs exactly keeps the start: 424x240 and
+    --to a second after the transfer; --from and --every leave out frames a re-run would track."""
     from otpviz.prediction.configs import resolve_configs
     from otpviz.sources.annotations import sidecar_path
-    from otpviz.sources.realsense import time_span
-    from otpviz.viz.app import export, frame_count, rerun_executable
+    from otpviz.sources.recorded import recorded_annotation, recorded_frames, recorded_span
+    from otpviz.sources.report import is_report_path
+    from otpviz.viz.app import export, rerun_executable
 
     configs = resolve_configs(config)
     if out.suffix != ".rrd":
         raise UserError(f"{out}: the output must be an .rrd file")
-    src = recording_arg(recording)
+    src = recorded_arg(recording)
     check_window(start, stop, every)
     check_outputs([out], [src, sidecar_path(src)], force)
-    check_window_within(start, stop, time_span(src), src)
+    check_window_within(start, stop, recorded_span(src), src)
     t_start = time.perf_counter()
     with ExitStack() as stack:
         def progress():  # once the recording has been checked
-            if not sidecar_path(src).exists():
-                typer.echo(f"otpviz: warning: {src}: no sidecar {sidecar_path(src).name}: the default camera mount "
-                           "(1.1 m up, tilted 10 degrees) and no reference OTP", err=True)
-            bar = stack.enter_context(typer.progressbar(length=frame_count(src), label=f"exporting {src.name}", file=sys.stderr))
+            if recorded_annotation(src) is None:
+                where = "the run it reports had no sidecar" if is_report_path(src) else f"no sidecar {sidecar_path(src).name}"
+                typer.echo(f"otpviz: warning: {src}: {where}: no reference OTP"
+                           + ("" if is_report_path(src) else ", and the default camera mount (1.1 m up, tilted 10 degrees)"),
+                           err=True)
+            bar = stack.enter_context(typer.progressbar(length=recorded_frames(src), label=f"exporting {src.name}", file=sys.stderr))
             return lambda n: bar.update(1)
 
         done = export(src, out, configs, progress=progress, window_s=(start, stop), every=every)
@@ -186,7 +210,7 @@ def export_cmd(
 @command("eval")
 def eval_cmd(
     paths: Annotated[Optional[list[Path]], typer.Argument(
-        metavar="PATH", help="Motion CSVs (dataset format), depth recordings (.db3/.bag with sidecars), or folders of either.")] = None,
+        metavar="PATH", help="Motion CSVs (dataset format), depth recordings (.db3/.bag with sidecars, or .rrd reports otpviz wrote), or folders of either.")] = None,
     config: ConfigOpt = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", metavar="F", help="Write the figures as JSON here (- : to the standard output).")] = None,
     csv_out: Annotated[Optional[Path], typer.Option("--csv", metavar="F", help="Write one row per motion and config here (- : to the standard output).")] = None,
@@ -230,7 +254,7 @@ def eval_cmd(
 
 @command("sweep")
 def sweep_cmd(
-    paths: Annotated[list[Path], typer.Argument(metavar="DATA", help="Motion CSVs, recordings, or folders of either.")],
+    paths: Annotated[list[Path], typer.Argument(metavar="DATA", help="Motion CSVs, recordings (.db3/.bag with sidecars, or .rrd reports), or folders of either.")],
     config: Annotated[str, typer.Option("--config", "-c", metavar="NAME", help="The configuration to vary.")] = "paper",
     settings: Annotated[list[str], typer.Option("--set", metavar="FIELD=V1,V2,...", help="A field's values (repeatable: a grid).")] = [],
     metric: Annotated[str, typer.Option(metavar="NAME", help="Sort by this figure (lead_0.2_in_15cm, end_10cm, coarse_all, ...).")] = "lead_0.2_in_15cm",

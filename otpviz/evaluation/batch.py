@@ -36,7 +36,7 @@ def collect_inputs(paths: list[Path]) -> Inputs:
         check_input(p)
     if any(is_recording_path(p) for p in paths):
         if not all(is_recording_path(p) for p in paths):
-            raise DataError("give either depth recordings (.db3/.bag) or motion CSVs, not both")
+            raise DataError("give either depth recordings (.db3/.bag, or .rrd reports otpviz wrote) or motion CSVs, not both")
         files, repeated = _once(find_recordings(paths))
         return Inputs("recording", files, [f for r in files for f in (r, r.with_suffix(".json"))], repeated=repeated)
     files, repeated = _once(find_motion_files(paths))

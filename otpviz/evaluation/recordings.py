@@ -16,8 +16,9 @@ from otpviz.evaluation.runner import EvalResult, Skipped, collect, score_one
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import SessionFrame, build_session, run
 from otpviz.sidecars import DataError, check_transfer_time
-from otpviz.sources.annotations import Annotation, read_annotation
-from otpviz.sources.realsense import RECORDING_SUFFIXES, RecordingSource
+from otpviz.sources.annotations import Annotation
+from otpviz.sources.realsense import RECORDING_SUFFIXES
+from otpviz.sources.recorded import RECORDED_SUFFIXES, open_recorded, recorded_annotation
 from otpviz.types import PredictionStep, TrackStatus
 
 
@@ -149,7 +150,8 @@ class EvalSink:
 
 
 def find_recordings(paths: list[Path]) -> list[Path]:
-    """Recordings named by ``paths``: files, or folders scanned for .db3/.bag files."""
+    """Recordings named by ``paths``: files (reports too), or folders scanned for .db3/.bag files
+    (not for .rrd files: a folder often holds a recording and its export, the same run twice)."""
     found = []
     for p in map(Path, paths):
         if p.is_dir():
@@ -166,7 +168,7 @@ def find_recordings(paths: list[Path]) -> list[Path]:
 
 def is_recording_path(p: Path) -> bool:
     p = Path(p)
-    if p.suffix in RECORDING_SUFFIXES:
+    if p.suffix in RECORDED_SUFFIXES:
         return True
     return p.is_dir() and any(c.suffix in RECORDING_SUFFIXES for c in p.iterdir())
 
@@ -174,12 +176,12 @@ def is_recording_path(p: Path) -> bool:
 def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Skipped:
     """One recording end to end: (every configuration's score, the tracking figures), or
     Skipped for a recording whose sidecar marks it invalid. One task of a batch."""
-    ann = read_annotation(path)
+    ann = recorded_annotation(path, required=True)
     if not ann.raw.get("valid", True):
         return Skipped.of(ann.raw)
     names = [c.name for c in configs]
     sink = EvalSink(names, transfer_time=ann.transfer_time)
-    with RecordingSource(path) as source:
+    with open_recorded(path) as source:
         run(source, build_session(configs, ann), [sink])
     if sink.span_s is None:
         raise DataError(f"{path}: no depth frames to score")
@@ -202,9 +204,9 @@ def tracked_motion(path: Path) -> Motion:
     tracker's chest (robot frame; NaN while the body is lost) at every frame where the hand is
     tracked, with the sidecar's robot, human and reference OTP (otpviz fit trains on
     these). One task of a batch."""
-    ann = read_annotation(path)
+    ann = recorded_annotation(path, required=True)
     sink = EvalSink([PredictorConfig().name], transfer_time=ann.transfer_time)
-    with RecordingSource(path) as source:
+    with open_recorded(path) as source:
         run(source, build_session([PredictorConfig()], ann), [sink])
     if sink.span_s is None:
         raise DataError(f"{path}: no depth frames")

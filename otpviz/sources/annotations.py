@@ -75,12 +75,19 @@ def read_annotation(recording: Path) -> Annotation:
     path = sidecar_path(recording)
     if not path.exists():
         raise DataError(f"{path}: no annotation beside {Path(recording).name} (create one with otpviz annotate)")
-    meta = read_sidecar(path)  # every key's type and range checked
-    if "camera" not in meta:
-        raise DataError(f"{path}: missing key camera (its position_m and tilt_deg: the camera pose in the robot frame)")
-    cam = meta["camera"]
-    mount = CameraMount(position_m=tuple(float(c) for c in cam["position_m"]), tilt_deg=float(cam["tilt_deg"]),
-                        yaw_deg=float(cam.get("yaw_deg", 0.0)))
+    return annotation_from(read_sidecar(path), path)  # every key's type and range checked
+
+
+def annotation_from(meta: dict, path: Path, mount: CameraMount | None = None) -> Annotation:
+    """The annotation a sidecar's content gives (``path``: where it came from, for errors; a
+    sidecar file, or the report that carries one). ``mount`` replaces the sidecar's camera."""
+    check_fields(meta, path)
+    if mount is None:
+        if "camera" not in meta:
+            raise DataError(f"{path}: missing key camera (its position_m and tilt_deg: the camera pose in the robot frame)")
+        cam = meta["camera"]
+        mount = CameraMount(position_m=tuple(float(c) for c in cam["position_m"]), tilt_deg=float(cam["tilt_deg"]),
+                            yaw_deg=float(cam.get("yaw_deg", 0.0)))
     visible = np.asarray(meta["hand_visible"], bool) if "hand_visible" in meta else None
     return Annotation(
         path=path,

@@ -97,6 +97,7 @@ class RecordingSource:
         self.depth_to_color: np.ndarray | None = None
         self.fps: float | None = None
         self.device_name = ""
+        self.mount = None  # a RealSense recording does not say where the camera was (its sidecar does)
 
     def __enter__(self) -> RecordingSource:
         rs = _rs()

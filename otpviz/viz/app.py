@@ -26,8 +26,11 @@ from otpviz.prediction.learned import LearnedConfig
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import build_session, run
 from otpviz.sidecars import check_transfer_time
-from otpviz.sources.annotations import Annotation, read_annotation, sidecar_path
+from otpviz.sources.annotations import Annotation
+from otpviz.sources.recorded import open_recorded, recorded_annotation, recorded_span
 from otpviz.viz.blueprint import default_blueprint
+from otpviz.sources.report import is_report_path
+from otpviz.viz.beside import beside_names, copy_report_predictions
 from otpviz.viz.rerun_sink import BackgroundSink, Logged, RerunSink
 from otpviz.viz.rrd_file import SavedRrd, saved_rrd
 
@@ -59,13 +62,11 @@ PLAYBACK_SPAN_TOL_S = 0.1
 
 
 def optional_annotation(recording: Path) -> Annotation | None:
-    """The sidecar beside ``recording``, if any; its transfer time must lie within the frames."""
-    from otpviz.sources.realsense import time_span
-
-    if not sidecar_path(recording).exists():
-        return None
-    ann = read_annotation(recording)
-    check_transfer_time(ann.transfer_time, *time_span(recording), ann.path, tol_s=PLAYBACK_SPAN_TOL_S)
+    """The sidecar of ``recording`` (beside it, or inside a report), if any; its transfer time
+    must lie within the frames."""
+    ann = recorded_annotation(recording)
+    if ann is not None:
+        check_transfer_time(ann.transfer_time, *recorded_span(recording), ann.path, tol_s=PLAYBACK_SPAN_TOL_S)
     return ann
 
 
@@ -73,11 +74,12 @@ def new_recording(name: str) -> rr.RecordingStream:
     return rr.RecordingStream("otpviz", recording_id=f"otpviz-{name}-{int(time.time())}")
 
 
-def blueprint_for(configs: list[PredictorConfig], live: bool = False):
+def blueprint_for(configs: list[PredictorConfig], live: bool = False, beside: list[str] = ()):
     """The default layout for these configurations (``learned`` estimates the time to the
-    transfer); ``live``: with the frames lost and thinned."""
-    return default_blueprint([c.name for c in configs], time_to_transfer=any(isinstance(c, LearnedConfig) for c in configs),
-                             live=live)
+    transfer); ``live``: with the frames lost and thinned; ``beside``: a report's configurations
+    shown beside a re-run's (:mod:`otpviz.viz.beside`)."""
+    return default_blueprint([c.name for c in configs] + list(beside),
+                             time_to_transfer=any(isinstance(c, LearnedConfig) for c in configs), live=live)
 
 
 def process_recording(
@@ -94,18 +96,18 @@ def process_recording(
     ``on_start(sink)`` is called once the recording and its sidecar have been checked; ``window_s``
     and ``every`` thin what is logged (see :class:`RerunSink`), never what is tracked. Paced to
     the recording's clock (``realtime``), the logging runs behind the session, as live."""
-    from otpviz.sources.realsense import RecordingSource
-
     ann = optional_annotation(recording)
-    session = build_session(configs, ann)
-    sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(recording.name, configs, ann),
-                     window_s=window_s, every=every, live=realtime)
-    with RecordingSource(recording, realtime=realtime) as source:
+    with open_recorded(recording, realtime=realtime) as source:
+        session = build_session(configs, ann, mount=source.mount)
+        sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(recording.name, configs, ann),
+                         window_s=window_s, every=every, live=realtime, sidecar=ann.raw if ann else None)
         if on_start is not None:
             on_start(sink)
         logger = BackgroundSink(sink) if realtime else sink
         read = run(source, session, [logger], on_progress=on_progress,
                    waiting=logger.session_waiting if realtime else None)
+    if is_report_path(recording):  # the report's own predictions beside the re-run's
+        copy_report_predictions(recording, rec)
     return sink.logged(read)
 
 
@@ -119,7 +121,7 @@ def process_camera(cam, rec: rr.RecordingStream, configs: list[PredictorConfig],
         annotation = dataclasses.replace(annotation, mount=mount)
     session = build_session(configs, annotation, mount=mount, initializer=initializer, hand=hand)
     sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(cam.device_name, configs, annotation),
-                     live=True)
+                     live=True, sidecar=annotation.raw if annotation else None)
     logger = BackgroundSink(sink)
     return sink.logged(run(cam, session, [logger], waiting=logger.session_waiting))
 
@@ -153,7 +155,7 @@ def export(
             started[1](n)
 
     try:
-        with saved_rrd(rec, out, blueprint_for(configs)) as saved:
+        with saved_rrd(rec, out, blueprint_for(configs, beside=beside_names(recording))) as saved:
             result = Exported(saved)
             result.logged = process_recording(
                 recording, rec, configs, on_progress=on_progress, window_s=window_s, every=every,
@@ -162,14 +164,6 @@ def export(
         if started:  # what the file holds (the frame being logged when interrupted, in part)
             result.logged = started[0].logged(None)
     return result
-
-
-def frame_count(recording: Path) -> int:
-    """Frames in a recording as its sidecar says (for a progress bar), 0 if it does not say."""
-    try:
-        return int(json.loads(sidecar_path(recording).read_text())["n_frames"])
-    except (OSError, KeyError, ValueError, TypeError):
-        return 0
 
 
 def has_display() -> bool:
@@ -238,15 +232,16 @@ def stop_viewer(proc: subprocess.Popen) -> None:
 
 def view(run_into: Callable[[rr.RecordingStream], Logged], configs: list[PredictorConfig], web: bool,
          save: Path | None, name: str, echo: Callable[[str], None] = print, memory_limit: str | None = None,
-         live: bool = False) -> None:
+         live: bool = False, beside: list[str] = ()) -> None:
     """Shared by replay and live: ``run_into(rec)`` logs a session into a viewer (native, or the
     web viewer on 127.0.0.1) or into the .rrd ``save``. ``save`` is written under a temporary
     name: a failed run leaves nothing, an interrupted one (Ctrl-C, SIGTERM) a valid file of the
     frames done (beside ``save`` if it existed, see :func:`saved_rrd`), and then
     KeyboardInterrupt goes on up. The viewer process is stopped on every
-    exit path but one: a native viewer window stays open once its run is complete."""
+    exit path but one: a native viewer window stays open once its run is complete. ``beside``:
+    see :func:`blueprint_for`."""
     rec = new_recording(name)
-    blueprint = blueprint_for(configs, live)
+    blueprint = blueprint_for(configs, live, beside)
     if save is not None:
         try:
             with saved_rrd(rec, save, blueprint) as saved:

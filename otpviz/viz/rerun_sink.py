@@ -23,6 +23,7 @@ import rerun as rr
 
 from otpviz.evaluation.metrics import COARSE_BOX_M, FINE_BOXES_M
 from otpviz.session import SessionFrame
+from otpviz.sources.report import DEPTH_ENTITY, DEPTH_TIME_FIELD, REPORT_ENTITY, report_document
 from otpviz.geometry import CameraMount
 from otpviz.types import Event, Phase, TrackStatus
 
@@ -123,13 +124,16 @@ class RerunSink:
         window_s: tuple[float | None, float | None] = (None, None),
         every: int = 1,
         live: bool = False,
+        sidecar: dict | None = None,
     ):
         """``window_s``: only frames within (from, to) on the sensor clock are logged (None: no
         bound); ``every``: the heavy streams (depth, color, the body's and the hand region's
         points) only on every ``every``-th logged frame, never the predictions. ``live``: a
         camera (or a recording played as one) that can lose frames: every frame also plots the
         frames lost before tracking and the frames whose heavy streams were thinned, and the
-        heavy streams are logged at most LIVE_HEAVY_HZ times a second."""
+        heavy streams are logged at most LIVE_HEAVY_HZ times a second. ``sidecar``: the run's
+        sidecar content, stored with the camera and the depth format so that the .rrd can be
+        re-run (:mod:`otpviz.sources.report`)."""
         if every < 1:
             raise ValueError(f"every must be at least 1, got {every}")
         self.rec, self.configs, self.mount = rec, configs, mount
@@ -148,7 +152,8 @@ class RerunSink:
         self._static_done = False
         self._color_camera_done = False
         self._trail: list[np.ndarray] = []
-        self._info = info
+        self._info, self._sidecar = info, sidecar
+        self._report: tuple | None = None  # (intrinsics, depth scale) of a source a re-run can read
         self._peak_logged: set[str] = set()
         self._body_status = None
         self._states: dict[str, str] = {}  # the latest state of each lane under states/
@@ -192,6 +197,9 @@ class RerunSink:
             rec.log("plots/frames/lost", rr.SeriesLines(colors=RED, names="lost before tracking"), static=True)
             rec.log("plots/frames/thinned", rr.SeriesLines(colors=GREY, names="logged without depth, color, clouds"),
                     static=True)
+        if frame is not None and frame.depth.dtype == np.uint16:
+            self._report = (frame.intrinsics, frame.depth_scale)
+            self._log_report()
         info_md = "\n".join(f"- **{k}**: {v}" for k, v in self._info.items())
         rec.log("session/info", rr.TextDocument(info_md, media_type=rr.MediaType.MARKDOWN), static=True)
         self._log_styles(sf)
@@ -259,11 +267,11 @@ class RerunSink:
             self._log_color_camera(frame)
         depth = frame.depth
         if depth.dtype != np.uint16:  # float meters (analytic sources): PNG would round them
-            rec.log("world/camera/depth", rr.DepthImage(depth, meter=1.0, colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35))
+            rec.log(DEPTH_ENTITY, rr.DepthImage(depth, meter=1.0, colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35))
             depth = None
         elif not self._depth_style_done:
             # thin points: the hand region, its boundary and the OTPs stand out of the scene cloud
-            rec.log("world/camera/depth", rr.EncodedDepthImage.from_fields(
+            rec.log(DEPTH_ENTITY, rr.EncodedDepthImage.from_fields(
                 media_type=rr.components.MediaType.PNG, meter=1.0 / frame.depth_scale,
                 colormap=rr.components.Colormap.Turbo, point_fill_ratio=0.35), static=True)
             self._depth_style_done = True
@@ -462,11 +470,22 @@ class RerunSink:
         for text, level in lines:
             rec.log("events", rr.TextLog(text, level=level))
 
+    def _log_report(self) -> None:
+        """What a re-run of this .rrd needs (:mod:`otpviz.sources.report`); logged again at the end
+        with the number of frames logged (a static entity keeps its last value)."""
+        logged = {"every": self.every, "window_s": list(self.window_s), "live": self.live, "frames": self._logged,
+                  "lost": self.lost, "thinned": self.thinned}
+        self.rec.log(REPORT_ENTITY, rr.TextDocument(report_document(
+            self._info.get("source", ""), self.configs, *self._report, self.mount, self._sidecar, logged),
+            media_type=rr.MediaType.TEXT), static=True)
+
     def close(self) -> None:
         self._columns.flush()
         self._encoder.close()
         if self._static_done:
             self._log_limits()
+        if self._report is not None:
+            self._log_report()
         self.rec.flush()
 
 
@@ -570,8 +589,9 @@ class ImageEncoder:
         times, future = self._pending.popleft()
         png, jpg = future.result()
         set_times(self.rec, times)
-        if png is not None:
-            self.rec.log("world/camera/depth", rr.EncodedDepthImage.from_fields(blob=png))
+        if png is not None:  # with its frame's time as the source gave it: the timeline's nanoseconds round it
+            self.rec.log(DEPTH_ENTITY, rr.EncodedDepthImage.from_fields(blob=png),
+                         rr.AnyValues(**{DEPTH_TIME_FIELD: times["sensor_time"][1]}))
         if jpg is not None:
             self.rec.log("world/color_camera/color", rr.EncodedImage(contents=jpg, media_type="image/jpeg"))
 

@@ -1,0 +1,48 @@
+"""A report's own predictions beside a re-run's: what a change did, at a glance.
+
+A re-run of a report (an .rrd otpviz wrote) copies every entity of the report's configurations
+(OTPs, 90 % regions, boxes, error and weight plots, time to the transfer, phases) into the new
+recording under ``<name> (report)``, on the same timelines, so that the report's ``paper`` and
+the re-run's ``paper:peak_drop_ratio=0.7`` sit side by side.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import rerun as rr
+
+from otpviz.sources.report import is_report_path, read_report
+
+#: the name a report's configuration gets beside the re-run's
+REPORT_SUFFIX = " (report)"
+#: where a configuration's entities sit: its escaped name is the path part after one of these
+CONFIG_ROOTS = ("/world/otp/", "/plots/error/", "/plots/weight/", "/plots/time_to_transfer/", "/states/predictor/")
+
+
+def beside_names(recording: Path) -> list[str]:
+    """The names the report's configurations take beside a re-run ([] for a recording)."""
+    if not is_report_path(recording):
+        return []
+    return [name + REPORT_SUFFIX for name in read_report(recording, with_depth=False).configs]
+
+
+def copy_report_predictions(report: Path, rec: rr.RecordingStream) -> int:
+    """Send the report's configurations' chunks into ``rec`` under their names beside a re-run;
+    returns the number of chunks sent."""
+    from rerun.chunk import RrdReader
+
+    names = read_report(report, with_depth=False).configs
+    renamed = {rr.escape_entity_path_part(n): rr.escape_entity_path_part(n + REPORT_SUFFIX) for n in names}
+    chunks = []
+    for chunk in RrdReader(str(report)).stream():
+        path = chunk.entity_path
+        root = next((r for r in CONFIG_ROOTS if path.startswith(r)), None)
+        if root is None:
+            continue
+        part, slash, rest = path[len(root):].partition("/")
+        if part in renamed:
+            chunks.append(chunk.with_entity_path(f"{root}{renamed[part]}{slash}{rest}"))
+    if chunks:
+        rec.send_chunks(chunks)
+    return len(chunks)
