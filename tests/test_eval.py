@@ -205,3 +205,24 @@ def test_a_recordings_time_span_counts_lost_frames():
         sink.on_frame(SimpleNamespace(observation=obs, hand_visible=None, truth=None, chest_truth=None,
                                       steps={"paper": frozen}))
     assert sink.span_s == (0.0, 0.9) and sink.frames == 10 and sink.lost == 8
+
+
+def test_the_tracking_figures_count_a_hidden_hand_reported_tracked_and_a_reach_tracked_off_the_hand():
+    """hidden_frames: the sidecar says the hand cannot be seen; hidden_tracked_frames: of those,
+    reported tracked; reach_wrong_frames: tracked in the last second more than 15 cm from the hand."""
+    from otpviz.evaluation.recordings import EvalSink
+    from otpviz.session import SessionFrame
+    from otpviz.types import HandObservation, TrackStatus
+
+    sink = EvalSink([], transfer_time=2.0)
+    truth = np.array([0.0, 0.5, 1.0])
+    # (t, tracked, hand visible, tracked hand's offset from the truth in m)
+    for t, tracked, visible, off in [(0.5, True, False, 0.0), (0.6, False, False, 0.0), (0.7, True, None, 0.0),
+                                     (1.5, True, True, 0.2), (1.6, True, True, 0.1), (1.7, True, False, 0.3),
+                                     (1.8, False, True, 0.0)]:
+        pos = truth + [off, 0.0, 0.0]
+        obs = HandObservation(t, int(t * 10), TrackStatus.TRACKING if tracked else TrackStatus.LOST,
+                              position_robot=pos if tracked else None)
+        sink.on_frame(SessionFrame(0, None, obs, {}, truth=truth, hand_visible=visible))
+    tr = sink.tracking()
+    assert (tr["hidden_frames"], tr["hidden_tracked_frames"], tr["reach_wrong_frames"]) == (3, 2, 2)

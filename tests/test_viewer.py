@@ -287,6 +287,7 @@ def test_end_to_end_eval_on_a_recording_reports_tracking(tmp_path):
     tr = data["tracking"]
     assert set(tr) == {"frames", "lost_frames", "error_median_m", "error_p95_m", "delay_ms_median", "recordings",
                        "visible_frames", "lost_visible_frames", "reach_frames", "reach_lost_frames",
+                       "hidden_frames", "hidden_tracked_frames", "reach_wrong_frames",
                        "reach_error_median_m", "reach_error_p95_m", "body_error_median_m", "body_error_p95_m"}
     assert tr["frames"] == n_frames() and tr["error_median_m"] < 0.02
     assert tr["recordings"][BUNDLED.stem]["error_median_m"] == tr["error_median_m"]

@@ -27,6 +27,9 @@ REACH_WINDOW_S = 1.0
 #: where the sidecar has the ground truth at every frame, the predictors are also replayed with
 #: it in place of a tracker's output, to show which stage of the chain loses the points:
 #: name -> (the hand, the chest: "tracked" or "truth"; the frames: "tracked" or "every")
+#: a tracked hand this far from the true one in the last second is on something else (m)
+REACH_WRONG_M = 0.15
+
 TRUTH_REPLAYS = {
     "true chest": ("tracked", "truth", "tracked"),
     "true hand": ("truth", "tracked", "tracked"),
@@ -61,6 +64,9 @@ class EvalSink:
     lost_visible: int = 0
     reach: int = 0
     lost_reach: int = 0
+    hidden: int = 0  # frames the sidecar says the hand cannot be seen in
+    hidden_tracked: int = 0  # of those, reported tracked: the tracker followed something else
+    reach_wrong: int = 0  # tracked frames in the last second more than REACH_WRONG_M from the true hand
 
     def on_frame(self, sf: SessionFrame) -> None:
         self.frames += 1
@@ -73,6 +79,9 @@ class EvalSink:
         self.lost_visible += bool(sf.hand_visible) and lost
         self.reach += in_reach
         self.lost_reach += in_reach and lost
+        hidden = sf.hand_visible is False
+        self.hidden += hidden
+        self.hidden_tracked += hidden and not lost
         if not lost:
             self.delays_ms.append(obs.delay_ms)
             if sf.truth is not None and obs.position_robot is not None:
@@ -80,6 +89,7 @@ class EvalSink:
                 self.errors_m.append(e)
                 if in_reach:
                     self.reach_errors_m.append(e)
+                    self.reach_wrong += e > REACH_WRONG_M
         if sf.chest_truth is not None and obs.body_robot is not None:
             self.body_errors_m.append(float(np.linalg.norm(obs.body_robot - sf.chest_truth)))
         self.hand.append(np.full(3, np.nan) if lost or obs.position_robot is None else obs.position_robot)
@@ -120,7 +130,7 @@ class EvalSink:
 
     def merge(self, other: EvalSink) -> None:
         """Pool another recording's tracking figures into these."""
-        for k in ("frames", "lost", "visible", "lost_visible", "reach", "lost_reach"):
+        for k in ("frames", "lost", "visible", "lost_visible", "reach", "lost_reach", "hidden", "hidden_tracked", "reach_wrong"):
             setattr(self, k, getattr(self, k) + getattr(other, k))
         for k in ("errors_m", "reach_errors_m", "body_errors_m", "delays_ms"):
             getattr(self, k).extend(getattr(other, k))
@@ -142,6 +152,9 @@ class EvalSink:
             "lost_visible_frames": self.lost_visible,
             "reach_frames": self.reach,
             "reach_lost_frames": self.lost_reach,
+            "hidden_frames": self.hidden,
+            "hidden_tracked_frames": self.hidden_tracked,
+            "reach_wrong_frames": self.reach_wrong,
             "reach_error_median_m": median(self.reach_errors_m),
             "reach_error_p95_m": p95(self.reach_errors_m),
             "body_error_median_m": median(self.body_errors_m),

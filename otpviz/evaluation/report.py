@@ -68,10 +68,14 @@ def format_table(result: EvalResult) -> str:
         )
         if tr.get("visible_frames"):
             lines.append(f"  hand in view: {tr['visible_frames']} frames, {tr['lost_visible_frames']} lost")
+        if tr.get("hidden_frames"):
+            lines.append(f"  hand hidden: {tr['hidden_frames']} frames, {tr['hidden_tracked_frames']} reported tracked "
+                         "(the tracker followed something else)")
         if tr.get("reach_error_median_m") is not None:
             lines.append(
                 f"  last 1.0 s before the transfer: {tr['reach_frames']} frames, {tr['reach_lost_frames']} lost, "
-                f"error median {100 * tr['reach_error_median_m']:.1f} cm, p95 {100 * tr['reach_error_p95_m']:.1f} cm"
+                f"error median {100 * tr['reach_error_median_m']:.1f} cm, p95 {100 * tr['reach_error_p95_m']:.1f} cm, "
+                f"{tr['reach_wrong_frames']} tracked more than 15 cm off"
             )
         if tr.get("body_error_median_m") is not None:
             lines.append(
