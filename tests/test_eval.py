@@ -226,3 +226,23 @@ def test_the_tracking_figures_count_a_hidden_hand_reported_tracked_and_a_reach_t
         sink.on_frame(SessionFrame(0, None, obs, {}, truth=truth, hand_visible=visible))
     tr = sink.tracking()
     assert (tr["hidden_frames"], tr["hidden_tracked_frames"], tr["reach_wrong_frames"]) == (3, 2, 2)
+
+
+@pytest.mark.slow
+def test_eval_of_two_folders_reports_each_apart_as_it_scores_alone(tmp_path, otpviz):
+    """Walk-by and hesitant motions (dev, dev-variation) are reported apart as well as pooled:
+    each folder's figures in the JSON's by_folder are what eval of that folder alone gives."""
+    for name, seed in (("walk", 1), ("hesitant", 2)):
+        assert otpviz("synth-motions", "-o", tmp_path / name, "-n", "6", "--seed", seed).returncode == 0
+    for f in (tmp_path / "hesitant").iterdir():  # names of their own, as dev's and dev-variation's are
+        f.rename(f.with_name("h" + f.name))
+    both = otpviz("eval", tmp_path / "walk", tmp_path / "hesitant", "-c", "paper", "-c", "fix", "--json", "-")
+    assert both.returncode == 0, both.stderr
+    pooled = json.loads(both.stdout)
+    assert set(pooled["by_folder"]) == {"walk", "hesitant"} and pooled["n_motions"] == 12
+    for name in ("walk", "hesitant"):
+        alone = json.loads(otpviz("eval", tmp_path / name, "-c", "paper", "-c", "fix", "--json", "-").stdout)
+        assert "by_folder" not in alone
+        assert pooled["by_folder"][name] == {"n_motions": alone["n_motions"], "configs": alone["configs"]}
+    table = otpviz("eval", tmp_path / "walk", tmp_path / "hesitant", "-c", "paper").stdout
+    assert "walk: 6 of them" in table and "hesitant: 6 of them" in table

@@ -28,6 +28,7 @@ class Inputs:
     #: files named again after their first time (a folder and a file in it): each scored once
     repeated: list[Path] = field(default_factory=list)
     no_chest: list[str] = field(default_factory=list)  # motions without a <name>_chest.csv
+    folders: list[tuple[str, str]] = field(default_factory=list)  # (item name, the name of its file's folder)
 
 
 def collect_inputs(paths: list[Path]) -> Inputs:
@@ -38,7 +39,8 @@ def collect_inputs(paths: list[Path]) -> Inputs:
         if not all(is_recording_path(p) for p in paths):
             raise DataError("give either depth recordings (.db3/.bag, or .rrd reports otpviz wrote) or motion CSVs, not both")
         files, repeated = _once(find_recordings(paths))
-        return Inputs("recording", files, [f for r in files for f in (r, r.with_suffix(".json"))], repeated=repeated)
+        return Inputs("recording", files, [f for r in files for f in (r, r.with_suffix(".json"))], repeated=repeated,
+                      folders=[(f.stem, f.parent.name) for f in files])
     files, repeated = _once(find_motion_files(paths))
     reads = [f for c in files for f in (c, c.with_suffix(".json"), c.with_name(f"{c.stem}_chest.csv"))]
     motions, failures = [], []
@@ -47,7 +49,8 @@ def collect_inputs(paths: list[Path]) -> Inputs:
             motions.append(load_motion(f))
         except DataError as exc:
             failures.append(Failure(len(failures), f.stem, str(exc)))
-    return Inputs("motion", motions, reads, failures, repeated, [m.name for m in motions if m.chest is None])
+    return Inputs("motion", motions, reads, failures, repeated, [m.name for m in motions if m.chest is None],
+                  [(f.stem, f.parent.name) for f in files])
 
 
 def _once(files: list[Path]) -> tuple[list[Path], list[Path]]:
@@ -71,6 +74,12 @@ def evaluate_inputs(inputs: Inputs, configs: list, on_item: Callable[[object], N
     else:
         result = evaluate(inputs.items, configs, on_motion=on_item, workers=workers, scheduler=scheduler)
     result.failures = [*inputs.failures, *result.failures]
+    groups: dict[str, list[str]] = {}
+    for name, folder in inputs.folders:
+        groups.setdefault(folder, []).append(name)
+    names = [n for n, _ in inputs.folders]
+    if len(groups) > 1 and len(set(names)) == len(names):  # by name: two folders' motion_0 could not be told apart
+        result.groups = groups
     return result
 
 

@@ -17,6 +17,23 @@ def format_table(result: EvalResult) -> str:
     """Percent of motions per figure; convergence as the median fraction of the movement."""
     summary = result.to_json()["configs"]
     width = max([len("config"), *(len(n) for n in summary)])
+    lines = _config_table(summary, width)
+    lines.append(
+        f"{result.n_motions} motion{'' if result.n_motions == 1 else 's'} ({result.n_skipped} skipped as invalid). Figures: % of motions; "
+        "convergence median: % of the movement (never = 100)."
+    )
+    lines += [f"when the prediction ended (% of motions: within {END_ON_TIME_S:g} s of the transfer, earlier, later, never; "
+              "the median of end - transfer)", *_timing_rows(summary, width)]
+    for folder, group in result.by_folder().items():  # walk-by and hesitant motions apart, where both are here
+        part = group.to_json()["configs"]
+        lines += ["", f"{folder}: {group.n_motions} of them", *_config_table(part, width), *_timing_rows(part, width)]
+    if result.groups:
+        lines.append("")
+    return "\n".join(lines + _details(result, summary))
+
+
+def _config_table(summary: dict, width: int) -> list[str]:
+    """The boxes, the end, convergence and lead lines, one row per configuration."""
     head1 = (
         f"{'':{width}}  {'coarse box':^15}  {'end':^7}  {'converged 10cm':^14}  {'converged 15cm':^14}"
         f"  {'lead 0.2s':^9}  {'lead 0.5s':^9}"
@@ -36,18 +53,22 @@ def format_table(result: EvalResult) -> str:
             f"   {_pct(lead['0.2']['in_10cm'])} {_pct(lead['0.2']['in_15cm'])}"
             f"   {_pct(lead['0.5']['in_10cm'])} {_pct(lead['0.5']['in_15cm'])}"
         )
-    lines.append(
-        f"{result.n_motions} motion{'' if result.n_motions == 1 else 's'} ({result.n_skipped} skipped as invalid). Figures: % of motions; "
-        "convergence median: % of the movement (never = 100)."
-    )
-    lines.append(f"when the prediction ended (% of motions: within {END_ON_TIME_S:g} s of the transfer, earlier, later, never; "
-                 "the median of end - transfer)")
-    lines.append(f"  {'config':{width}}  on time  early  late  never  median")
+    return lines
+
+
+def _timing_rows(summary: dict, width: int) -> list[str]:
+    lines = [f"  {'config':{width}}  on time  early  late  never  median"]
     for name, s in summary.items():
         et = s["end_timing"]
         lag = "-" if et["lag_median_s"] is None else f"{et['lag_median_s']:+.2f} s"
         lines.append(f"  {name:{width}}  {_pct(et['on_time']):>7}  {_pct(et['early']):>5}  {_pct(et['late']):>4}"
                      f"  {_pct(et['never']):>5}  {lag:>6}")
+    return lines
+
+
+def _details(result: EvalResult, summary: dict) -> list[str]:
+    """The spreads, what was fitted on what, the truth replays and the tracking figures."""
+    lines = []
     for name, s in summary.items():
         if s["spread_coverage_90"] is not None:
             lines.append(f"{name}: its predicted 90 % region held the reference OTP in {100 * s['spread_coverage_90']:.1f} % of frames")
@@ -89,7 +110,7 @@ def format_table(result: EvalResult) -> str:
                     f"  {n:{width}}  error median {100 * r['error_median_m']:5.1f} cm, p95 "
                     f"{100 * r['error_p95_m']:5.1f} cm, {r['lost_frames']}/{r['frames']} frames lost"
                 )
-    return "\n".join(lines)
+    return lines
 
 
 #: the columns of the truth replays' table: (heading, the figure in a config's summary)

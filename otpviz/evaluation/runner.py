@@ -43,6 +43,9 @@ class EvalResult:
     #: config -> how many of the scored motions (by name) it was fitted on, where any: on those
     #: its figures are optimistic
     trained_on: dict[str, int] = field(default_factory=dict)
+    #: folder name -> the names of its motions (or recordings), for a run over two folders or more:
+    #: walk-by and hesitant motions (dev, dev-variation) are reported apart as well as together
+    groups: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def n_skipped(self) -> int:
@@ -66,6 +69,18 @@ class EvalResult:
             out["trained_on"] = self.trained_on
         if self.truth_replays:
             out["truth_replays"] = {name: {c: summarize(s) for c, s in per.items()} for name, per in self.truth_replays.items()}
+        if self.groups:
+            out["by_folder"] = {folder: {"n_motions": g.n_motions, "configs": {c: summarize(g.scores[c]) for c in g.configs}}
+                                for folder, g in self.by_folder().items()}
+        return out
+
+    def by_folder(self) -> dict[str, EvalResult]:
+        """Each group's scores as a result of its own (the pooled figures stay in this one)."""
+        out = {}
+        for folder, names in self.groups.items():
+            members = set(names)
+            out[folder] = EvalResult(configs=self.configs, skipped={n: w for n, w in self.skipped.items() if n in members},
+                                     scores={c: [m for m in s if m.name in members] for c, s in self.scores.items()})
         return out
 
 
