@@ -24,12 +24,11 @@ from otpviz.types import PredictionStep, TrackStatus
 
 #: the tracking figures' window before the reference transfer (the reach), s
 REACH_WINDOW_S = 1.0
+#: a tracked hand this far from the true one in the last second is on something else (m)
+REACH_WRONG_M = 0.15
 #: where the sidecar has the ground truth at every frame, the predictors are also replayed with
 #: it in place of a tracker's output, to show which stage of the chain loses the points:
 #: name -> (the hand, the chest: "tracked" or "truth"; the frames: "tracked" or "every")
-#: a tracked hand this far from the true one in the last second is on something else (m)
-REACH_WRONG_M = 0.15
-
 TRUTH_REPLAYS = {
     "true chest": ("tracked", "truth", "tracked"),
     "true hand": ("truth", "tracked", "tracked"),
