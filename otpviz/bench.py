@@ -196,11 +196,12 @@ def source_figures(workdir: Path) -> dict[str, float]:
 def export_figures(recording: Path, workdir: Path) -> dict[str, float]:
     """Export of a recording with the paper's configuration: speed as a multiple of real time."""
     from otpviz.prediction.configs import resolve_configs
+    from otpviz.sources.recorded import look_at
     from otpviz.viz.app import export
 
     out_path = workdir / "bench_export.rrd"
     t0 = time.perf_counter()
-    frames = export(recording, out_path, resolve_configs(["paper"])).logged.frames
+    frames = export(look_at(recording), out_path, resolve_configs(["paper"])).logged.frames
     elapsed = time.perf_counter() - t0
     return {"export_x_realtime": frames / 30.0 / elapsed, "export_rrd_mb": out_path.stat().st_size / 1e6}
 

@@ -46,17 +46,17 @@ RecordingArg = Annotated[
 ]
 
 
-def recorded_arg(recording: Path | None) -> Path:
-    """A recording or a report to read (default: the bundled recording); says when a report's
-    depth leaves frames out, which a re-run cannot track."""
-    from otpviz.sources.recorded import check_recorded_file, recorded_gaps
+def recorded_arg(recording: Path | None):
+    """What a recording or a report to read says of itself (default: the bundled recording;
+    :func:`otpviz.sources.recorded.look_at`); says when a report lacks frames a re-run would track."""
+    from otpviz.sources.recorded import check_recorded_file, look_at
 
     src = recording_arg(recording)
     check_recorded_file(src)
-    gaps = recorded_gaps(src)
-    if gaps:
-        typer.echo(f"otpviz: warning: {gaps}", err=True)
-    return src
+    recorded = look_at(src)
+    if recorded.gaps:
+        typer.echo(f"otpviz: warning: {recorded.gaps}", err=True)
+    return recorded
 
 
 # -- the commands, in the README's order ---------------------------------------------------------
@@ -80,11 +80,12 @@ def replay_cmd(
     from otpviz.sources.annotations import sidecar_path
 
     configs = resolve_configs(config)
-    src = recorded_arg(recording)
+    recorded = recorded_arg(recording)
+    src = recorded.path
     check_rrd(save, "--save", [src, sidecar_path(src)], force)
     check_viewer(web, save)
-    view(lambda rec: process_recording(src, rec, configs, realtime=realtime), configs, web, save, src.stem, typer.echo,
-         live=realtime, beside=beside_names(src))
+    view(lambda rec: process_recording(recorded, rec, configs, realtime=realtime), configs, web, save, src.stem,
+         typer.echo, live=realtime, beside=beside_names(recorded))
 
 
 @command("live")
@@ -122,7 +123,8 @@ def live_cmd(
     from otpviz.sources.annotations import sidecar_path
     from otpviz.sources.realsense import LiveConfig, LiveSource
     from otpviz.tracking.init import PixelInitializer
-    from otpviz.viz.app import optional_annotation, process_camera, view
+    from otpviz.sources.recorded import look_at
+    from otpviz.viz.app import process_camera, view
 
     configs = resolve_configs(config)
     if record is not None and record.suffix != ".db3":
@@ -133,7 +135,7 @@ def live_cmd(
     modes = [parse_resolution(resolution)] if resolution is not None else [(848, 480), (640, 480)]
     check_fps(fps)
     check_memory_limit(memory_limit)
-    annotation = None if playback is None else optional_annotation(recording_arg(playback))
+    annotation = None if playback is None else look_at(recording_arg(playback)).annotation
     mount = None
     if camera is not None or tilt is not None or annotation is None:
         mount = parse_mount(camera or "0,0,1.1", 10.0 if tilt is None else tilt)
@@ -173,29 +175,30 @@ def export_cmd(
     --to a second after the transfer; --from and --every leave out frames a re-run would track."""
     from otpviz.prediction.configs import resolve_configs
     from otpviz.sources.annotations import sidecar_path
-    from otpviz.sources.recorded import recorded_annotation, recorded_frames, recorded_span
     from otpviz.sources.report import is_report_path
     from otpviz.viz.app import export, rerun_executable
 
     configs = resolve_configs(config)
     if out.suffix != ".rrd":
         raise UserError(f"{out}: the output must be an .rrd file")
-    src = recorded_arg(recording)
+    recorded = recorded_arg(recording)
+    src = recorded.path
     check_window(start, stop, every)
     check_outputs([out], [src, sidecar_path(src)], force)
-    check_window_within(start, stop, recorded_span(src), src)
+    if start is not None or stop is not None:
+        check_window_within(start, stop, recorded.span(), src)
     t_start = time.perf_counter()
     with ExitStack() as stack:
-        def progress():  # once the recording has been checked
-            if recorded_annotation(src) is None:
+        def progress():  # once the source is open
+            if recorded.annotation is None:
                 where = "the run it reports had no sidecar" if is_report_path(src) else f"no sidecar {sidecar_path(src).name}"
                 typer.echo(f"otpviz: warning: {src}: {where}: no reference OTP"
                            + ("" if is_report_path(src) else ", and the default camera mount (1.1 m up, tilted 10 degrees)"),
                            err=True)
-            bar = stack.enter_context(typer.progressbar(length=recorded_frames(src), label=f"exporting {src.name}", file=sys.stderr))
+            bar = stack.enter_context(typer.progressbar(length=recorded.frames, label=f"exporting {src.name}", file=sys.stderr))
             return lambda n: bar.update(1)
 
-        done = export(src, out, configs, progress=progress, window_s=(start, stop), every=every)
+        done = export(recorded, out, configs, progress=progress, window_s=(start, stop), every=every)
     elapsed = time.perf_counter() - t_start
     where = done.saved.path
     size = where.stat().st_size / 1e6

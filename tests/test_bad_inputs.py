@@ -205,12 +205,14 @@ def test_an_interrupted_export_never_replaces_an_existing_output(tmp_path):
     from rrd_read import chunks_by_path
 
     from otpviz.prediction.configs import resolve_configs
+    from otpviz.sources.recorded import look_at
     from otpviz.viz.app import export
     from otpviz.viz.rrd_file import interrupted_path
 
     out = tmp_path / "keep.rrd"
     configs = resolve_configs(["paper"])
-    assert export(BUNDLED, out, configs).logged.frames == 88
+    bundled = look_at(BUNDLED)
+    assert export(bundled, out, configs).logged.frames == 88
     before = out.read_bytes()
 
     def progress():
@@ -219,14 +221,14 @@ def test_an_interrupted_export_never_replaces_an_existing_output(tmp_path):
                 raise KeyboardInterrupt  # Ctrl-C after the 20th frame
         return on_frame
 
-    done = export(BUNDLED, out, configs, progress=progress)
+    done = export(bundled, out, configs, progress=progress)
     assert done.saved.interrupted and done.saved.path == interrupted_path(out) == tmp_path / "keep.interrupted.rrd"
     assert out.read_bytes() == before
     assert done.logged.frames == 20 and done.logged.last[0] == 19
     depth = chunks_by_path(done.saved.path)["/world/camera/depth"]
     assert sum(c.num_rows for c in depth if not c.is_static) == 20
     fresh = tmp_path / "fresh.rrd"
-    done = export(BUNDLED, fresh, configs, progress=progress)  # no file before: the partial takes the name
+    done = export(bundled, fresh, configs, progress=progress)  # no file before: the partial takes the name
     assert done.saved.path == fresh and not interrupted_path(fresh).exists()
 
 

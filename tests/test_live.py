@@ -113,7 +113,8 @@ def test_the_viewer_counts_what_it_thinned_and_what_was_lost(tmp_path):
     the lost-frames plot ends at what the camera lost."""
     from otpviz.prediction.configs import resolve_configs
     from otpviz.session import build_session, run
-    from otpviz.viz.app import blueprint_for, new_recording, optional_annotation
+    from otpviz.sources.recorded import look_at
+    from otpviz.viz.app import blueprint_for, new_recording
     from otpviz.viz.rerun_sink import BackgroundSink, RerunSink
     from otpviz.viz.rrd_file import saved_rrd
 
@@ -124,7 +125,7 @@ def test_the_viewer_counts_what_it_thinned_and_what_was_lost(tmp_path):
 
     configs = resolve_configs(["paper"])
     out, rec = tmp_path / "slow.rrd", new_recording("slow")
-    ann = optional_annotation(BUNDLED)
+    ann = look_at(BUNDLED).annotation
     with LiveSource(LiveConfig(playback=BUNDLED, queue_frames=10)) as cam, saved_rrd(rec, out, blueprint_for(configs)):
         session = build_session(configs, ann)
         sink = SlowSink(rec, ["paper"], session.tracker.mount, {}, live=True)

@@ -188,7 +188,7 @@ def is_recording_path(p: Path) -> bool:
 def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Skipped:
     """One recording end to end: (every configuration's score, the tracking figures), or
     Skipped for a recording whose sidecar marks it invalid. One task of a batch."""
-    ann = recorded_annotation(path, required=True)
+    ann = recorded_annotation(path)
     if not ann.raw.get("valid", True):
         return Skipped.of(ann.raw)
     names = [c.name for c in configs]
@@ -216,7 +216,7 @@ def tracked_motion(path: Path) -> Motion:
     tracker's chest (robot frame; NaN while the body is lost) at every frame where the hand is
     tracked, with the sidecar's robot, human and reference OTP (otpviz fit trains on
     these). One task of a batch."""
-    ann = recorded_annotation(path, required=True)
+    ann = recorded_annotation(path)
     sink = EvalSink([PredictorConfig().name], transfer_time=ann.transfer_time)
     with open_recorded(path) as source:
         run(source, build_session([PredictorConfig()], ann), [sink])

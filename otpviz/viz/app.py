@@ -5,7 +5,6 @@ ports, files."""
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 import json
 import logging
 import os
@@ -25,11 +24,9 @@ from otpviz.geometry import CameraMount
 from otpviz.prediction.learned import LearnedConfig
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import build_session, run
-from otpviz.sidecars import check_transfer_time
 from otpviz.sources.annotations import Annotation
-from otpviz.sources.recorded import open_recorded, recorded_annotation, recorded_span
+from otpviz.sources.recorded import Recorded, open_recorded
 from otpviz.viz.blueprint import default_blueprint
-from otpviz.sources.report import is_report_path
 from otpviz.viz.beside import beside_names, copy_report_predictions
 from otpviz.viz.rerun_sink import BackgroundSink, Logged, RerunSink
 from otpviz.viz.rrd_file import SavedRrd, saved_rrd
@@ -57,19 +54,6 @@ def session_info(source_name: str, configs: list[PredictorConfig], annotation: A
     }
 
 
-#: the playback span (see :func:`time_span`) is a frame's time, or the recorder's latency, off
-PLAYBACK_SPAN_TOL_S = 0.1
-
-
-def optional_annotation(recording: Path) -> Annotation | None:
-    """The sidecar of ``recording`` (beside it, or inside a report), if any; its transfer time
-    must lie within the frames."""
-    ann = recorded_annotation(recording)
-    if ann is not None:
-        check_transfer_time(ann.transfer_time, *recorded_span(recording), ann.path, tol_s=PLAYBACK_SPAN_TOL_S)
-    return ann
-
-
 def new_recording(name: str) -> rr.RecordingStream:
     return rr.RecordingStream("otpviz", recording_id=f"otpviz-{name}-{int(time.time())}")
 
@@ -83,7 +67,7 @@ def blueprint_for(configs: list[PredictorConfig], live: bool = False, beside: li
 
 
 def process_recording(
-    recording: Path,
+    recorded: Recorded,
     rec: rr.RecordingStream,
     configs: list[PredictorConfig],
     realtime: bool = False,
@@ -92,22 +76,22 @@ def process_recording(
     window_s: tuple[float | None, float | None] = (None, None),
     every: int = 1,
 ) -> Logged:
-    """Track, predict and log every frame of ``recording`` into ``rec``; returns what was logged.
-    ``on_start(sink)`` is called once the recording and its sidecar have been checked; ``window_s``
+    """Track, predict and log every frame of a recording or a report (:func:`look_at`) into
+    ``rec``; returns what was logged. ``on_start(sink)`` is called once the source is open; ``window_s``
     and ``every`` thin what is logged (see :class:`RerunSink`), never what is tracked. Paced to
     the recording's clock (``realtime``), the logging runs behind the session, as live."""
-    ann = optional_annotation(recording)
-    with open_recorded(recording, realtime=realtime) as source:
+    ann = recorded.annotation
+    with open_recorded(recorded.path, realtime=realtime) as source:
         session = build_session(configs, ann, mount=source.mount)
-        sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(recording.name, configs, ann),
+        sink = RerunSink(rec, [c.name for c in configs], session.tracker.mount, session_info(recorded.path.name, configs, ann),
                          window_s=window_s, every=every, live=realtime, sidecar=ann.raw if ann else None)
         if on_start is not None:
             on_start(sink)
         logger = BackgroundSink(sink) if realtime else sink
         read = run(source, session, [logger], on_progress=on_progress,
                    waiting=logger.session_waiting if realtime else None)
-    if is_report_path(recording):  # the report's own predictions beside the re-run's
-        copy_report_predictions(recording, rec)
+    if recorded.report_configs:  # the report's own predictions beside the re-run's
+        copy_report_predictions(recorded.path, recorded.report_configs, rec)
     return sink.logged(read)
 
 
@@ -126,7 +110,7 @@ def process_camera(cam, rec: rr.RecordingStream, configs: list[PredictorConfig],
     return sink.logged(run(cam, session, [logger], waiting=logger.session_waiting))
 
 
-@dataclass
+@dataclasses.dataclass
 class Exported:
     """What :func:`export` wrote: ``logged`` None if it was interrupted before the first frame was
     read; ``saved.path``: where the file is (beside the output, for an interrupted run over an
@@ -137,17 +121,18 @@ class Exported:
 
 
 def export(
-    recording: Path,
+    recorded: Recorded,
     out: Path,
     configs: list[PredictorConfig],
     progress: Callable[[], Callable[[int], None]] | None = None,
     window_s: tuple[float | None, float | None] = (None, None),
     every: int = 1,
 ) -> Exported:
-    """Write ``out`` (.rrd with the default blueprint). On Ctrl-C the frames done so far are kept
-    in a valid file (see :func:`saved_rrd` for where). ``progress()``, called once the recording
-    has been checked, gives the per-frame callback."""
-    rec = new_recording(recording.stem)
+    """Write ``out`` (.rrd with the default blueprint) from a recording or a report
+    (:func:`look_at`). On Ctrl-C the frames done so far are kept in a valid file (see
+    :func:`saved_rrd` for where). ``progress()``, called once the source is open, gives the
+    per-frame callback."""
+    rec = new_recording(recorded.path.stem)
     started: list = []  # the sink and the progress callback, once the recording has been checked
 
     def on_progress(n: int) -> None:
@@ -155,10 +140,10 @@ def export(
             started[1](n)
 
     try:
-        with saved_rrd(rec, out, blueprint_for(configs, beside=beside_names(recording))) as saved:
+        with saved_rrd(rec, out, blueprint_for(configs, beside=beside_names(recorded))) as saved:
             result = Exported(saved)
             result.logged = process_recording(
-                recording, rec, configs, on_progress=on_progress, window_s=window_s, every=every,
+                recorded, rec, configs, on_progress=on_progress, window_s=window_s, every=every,
                 on_start=lambda sink: started.extend([sink, None if progress is None else progress()]))
     except KeyboardInterrupt:
         if started:  # what the file holds (the frame being logged when interrupted, in part)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import rerun as rr
 
-from otpviz.sources.report import is_report_path, read_report
+from otpviz.sources.recorded import Recorded
 
 #: the name a report's configuration gets beside the re-run's
 REPORT_SUFFIX = " (report)"
@@ -20,19 +20,16 @@ REPORT_SUFFIX = " (report)"
 CONFIG_ROOTS = ("/world/otp/", "/plots/error/", "/plots/weight/", "/plots/time_to_transfer/", "/states/predictor/")
 
 
-def beside_names(recording: Path) -> list[str]:
-    """The names the report's configurations take beside a re-run ([] for a recording)."""
-    if not is_report_path(recording):
-        return []
-    return [name + REPORT_SUFFIX for name in read_report(recording, with_depth=False).configs]
+def beside_names(recorded: Recorded) -> list[str]:
+    """The names a report's configurations take beside a re-run ([] for a recording)."""
+    return [name + REPORT_SUFFIX for name in recorded.report_configs]
 
 
-def copy_report_predictions(report: Path, rec: rr.RecordingStream) -> int:
-    """Send the report's configurations' chunks into ``rec`` under their names beside a re-run;
-    returns the number of chunks sent."""
+def copy_report_predictions(report: Path, names: list[str], rec: rr.RecordingStream) -> int:
+    """Send the chunks of the configurations ``names`` of ``report`` into ``rec`` under their
+    names beside a re-run; returns the number of chunks sent."""
     from rerun.chunk import RrdReader
 
-    names = read_report(report, with_depth=False).configs
     renamed = {rr.escape_entity_path_part(n): rr.escape_entity_path_part(n + REPORT_SUFFIX) for n in names}
     chunks = []
     for chunk in RrdReader(str(report)).stream():

@@ -8,14 +8,13 @@ Depth (lossless PNG) and color (JPEG) are encoded on a worker thread (:class:`Im
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import queue
 import sys
 import threading
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import cv2
@@ -679,8 +678,8 @@ def without_images(sf: SessionFrame) -> SessionFrame:
     """``sf`` with its frame's depth and color let go (a frame whose heavy streams are thinned)."""
     if sf.frame is None:
         return sf
-    light = dataclasses.replace(sf.frame, depth=np.empty((0, 0), sf.frame.depth.dtype), color=None)
-    return dataclasses.replace(sf, frame=light, observation=dataclasses.replace(sf.observation, frame=light))
+    light = replace(sf.frame, depth=np.empty((0, 0), sf.frame.depth.dtype), color=None)
+    return replace(sf, frame=light, observation=replace(sf.observation, frame=light))
 
 
 #: the longest a background sink waits for the session to wait for a frame before it logs anyway (s)
