@@ -488,6 +488,8 @@ def fit_cmd(
     finally:
         partial.unlink(missing_ok=True)
     typer.echo(f"{settings.folds}-fold cross-validation: {_figures(prov['cv'])}")
+    for folder, figures in (prov["cv_by_folder"] or {}).items():
+        typer.echo(f"  of which {folder}: {_figures(figures)}")
     if prov["held_out"] is not None:
         typer.echo(f"held out ({len(found.held_out)}): {_figures(prov['held_out'])}")
     typer.echo(f"wrote {out}. Run it with: otpviz eval DATA -c learned:weights_file={out}")

@@ -90,8 +90,10 @@ class Session:
         return [self._step(obs) for obs in self.tracker.flush()]
 
     def _step(self, obs: HandObservation) -> SessionFrame:
+        # the body tracker keeps the arm out of the torso wherever the track is, hidden or not;
+        # predictors get only a hand the tracker vouches for
         self._hand = obs.position_robot if obs.status is not TrackStatus.LOST else None
-        seen = self._hand is not None
+        seen = self._hand is not None and obs.seen
         for name, pred in self.predictors.items():
             try:
                 self._last[name] = pred.update(obs.t, self._hand, obs.body_robot) if seen else pred.coast(obs.t)

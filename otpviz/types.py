@@ -36,6 +36,7 @@ class Event(str, Enum):
     PEAK = "peak"  # speed peak detected (Feature 3 updates t_f here)
     END_TIME = "end:t_f"  # t_c reached t_f
     END_AWAY = "end:away"  # the hand moves away from the robot
+    ABANDONED = "abandoned"  # a reach came to its end far from the robot: not the transfer, back to waiting for one
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,9 @@ class Frame:
 class TrackStatus(str, Enum):
     TRACKING = "tracking"
     INITIALIZED = "initialized"  # first observation after a (re-)initialization
+    #: the hand is not wholly in sight (it runs into the image's edge): the track goes on with what
+    #: is in view, but its position is not vouched for as the hand's, and predictors are not fed it
+    HIDDEN = "hidden"
     LOST = "lost"  # no plausible hand in this frame; the tracker re-initializes
 
 
@@ -116,5 +120,10 @@ class HandObservation:
     delay_ms: float = 0.0  # frame arrival -> observation ready (queueing included)
     queue_ms: float = 0.0  # of which waiting in the catch-up buffer
     events: tuple[str, ...] = ()
-    reason: str = ""  # why a frame was LOST
+    reason: str = ""  # why a frame was LOST or HIDDEN
     frame: Frame | None = field(default=None, repr=False)  # the frame this observation is of
+
+    @property
+    def seen(self) -> bool:
+        """The position is the hand's, as far as the tracker can tell (what predictors are fed)."""
+        return self.status in (TrackStatus.TRACKING, TrackStatus.INITIALIZED)

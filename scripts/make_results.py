@@ -154,11 +154,15 @@ def main() -> None:
                             f"{spread([x['lead']['0.2']['in_10cm'] for x in s])} / {spread([x['lead']['0.2']['in_15cm'] for x in s])} | "
                             f"{spread([x['lead']['0.5']['in_10cm'] for x in s])} / {spread([x['lead']['0.5']['in_15cm'] for x in s])} | "
                             f"`otpviz synth --suite dynamic --dataset {shown(folder)} -o R && otpviz eval R -c learned` |")
-            tr = [js["tracking"] for js in runs["dev"]]
-            p95 = [t["reach_error_p95_m"] for t in tr]
-            lost = [t["lost_visible_frames"] / t["visible_frames"] for t in tr]
-            keys.append(f"| hand tracker on dev renders ({seeds}): last second's error p95 {100 * min(p95):.1f}–{100 * max(p95):.1f} cm, "
-                        f"hand in view lost in {100 * min(lost):.1f}–{100 * max(lost):.1f} % of frames | | | | | the same |")
+            for name, folder in (("dev", dev), ("variation", variation)):
+                tr = [js["tracking"] for js in runs[name]]
+                p95 = [t["reach_error_p95_m"] for t in tr]
+                lost = [t["lost_visible_frames"] / t["visible_frames"] for t in tr]
+                hidden = [t["hidden_tracked_frames"] / max(t["hidden_frames"], 1) for t in tr]
+                keys.append(f"| hand tracker on {folder.name} renders ({seeds}): last second's error p95 "
+                            f"{100 * min(p95):.1f}–{100 * max(p95):.1f} cm, hand in view lost in {100 * min(lost):.1f}–"
+                            f"{100 * max(lost):.1f} % of frames, hidden hand reported tracked in {100 * min(hidden):.0f}–"
+                            f"{100 * max(hidden):.0f} % | | | | | the same |")
         if not args.no_bench:
             write_bench(dev, tmp)
     RESULTS.write_text("\n".join(page).rstrip() + "\n")

@@ -11,7 +11,8 @@ from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, project, r
 from otpviz.sources import body as B
 from otpviz.sources.synthetic import DEPTH_SCALE, NoiseModel, Renderer, body_mesh, hand_center, hand_visible
 from otpviz.tracking.body import BodyStatus, BodyTracker, block_min_depth, grid_blobs
-from otpviz.tracking.init import STEREO_BASELINE_M, DepthInitializer
+from otpviz.tracking.hand import STEREO_BASELINE_M
+from otpviz.tracking.init import DepthInitializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.types import Frame, TrackStatus
 
@@ -240,6 +241,15 @@ def test_hand_visibility_rule():
     clean, _ = renderer.render(body_mesh(back))
     assert not hand_visible(SMALL, MOUNT, clean, hand_center(back), 6.0)
     assert not hand_visible(SMALL, MOUNT, clean, np.array([3.0, 1.0, 1.0]), 6.0)  # far outside the view
+    # held out with the fingers pointing away from the camera: the palm, 9.5 cm in front of the
+    # hand's centre, is what the camera sees there, and it is the hand's own
+    palm_first = standing(y=1.6, hand=(0.25, 1.1, 1.1))
+    ray = MOUNT.to_robot(np.zeros(3)) - palm_first[B.R_HAND]
+    palm_first[B.R_TIP] = palm_first[B.R_HAND] - 0.10 * ray / np.linalg.norm(ray)
+    clean, _, parts = renderer.render_parts(body_mesh(palm_first))
+    centre = hand_center(palm_first)
+    assert hand_visible(SMALL, MOUNT, clean, centre, 6.0, parts)
+    assert not hand_visible(SMALL, MOUNT, clean, centre, 6.0)  # the depth test alone took it for hidden
 
 
 def test_a_leg_continues_below_a_knee_and_a_thigh_lies_inwards_of_a_hanging_hand():

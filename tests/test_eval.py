@@ -6,6 +6,8 @@ import json
 import numpy as np
 import pytest
 
+from rrd_read import chunks_by_path
+
 from otpviz.evaluation.datasets import DataError, find_motion_files, load_motion, save_motion
 from otpviz.evaluation.metrics import Trace, convergence_fraction, in_force_index, score_motion, summarize
 from otpviz.evaluation.runner import evaluate
@@ -195,13 +197,12 @@ def test_a_recordings_time_span_counts_lost_frames():
     from types import SimpleNamespace
 
     from otpviz.evaluation.recordings import EvalSink
-    from otpviz.types import TrackStatus
+    from otpviz.types import HandObservation, TrackStatus
 
     sink = EvalSink(["paper"], transfer_time=0.9)
     frozen = PredictionStep(t=0.1, phase=Phase.IDLE)
     for k in range(10):
-        obs = SimpleNamespace(t=k / 10, status=TrackStatus.LOST if k > 1 else TrackStatus.TRACKING,
-                              delay_ms=0.0, position_robot=None, body_robot=None)
+        obs = HandObservation(k / 10, k, TrackStatus.LOST if k > 1 else TrackStatus.TRACKING)
         sink.on_frame(SimpleNamespace(observation=obs, hand_visible=None, truth=None, chest_truth=None,
                                       steps={"paper": frozen}))
     assert sink.span_s == (0.0, 0.9) and sink.frames == 10 and sink.lost == 8
@@ -209,23 +210,28 @@ def test_a_recordings_time_span_counts_lost_frames():
 
 def test_the_tracking_figures_count_a_hidden_hand_reported_tracked_and_a_reach_tracked_off_the_hand():
     """hidden_frames: the sidecar says the hand cannot be seen; hidden_tracked_frames: of those,
-    reported tracked; reach_wrong_frames: tracked in the last second more than 15 cm from the hand."""
+    reported tracked; reach_wrong_frames: tracked in the last second more than 15 cm from the hand;
+    reported_hidden_frames: the tracker said HIDDEN (counted apart from tracked and lost, and
+    left out of the errors, as from the predictors' input)."""
     from otpviz.evaluation.recordings import EvalSink
     from otpviz.session import SessionFrame
     from otpviz.types import HandObservation, TrackStatus
 
     sink = EvalSink([], transfer_time=2.0)
     truth = np.array([0.0, 0.5, 1.0])
-    # (t, tracked, hand visible, tracked hand's offset from the truth in m)
-    for t, tracked, visible, off in [(0.5, True, False, 0.0), (0.6, False, False, 0.0), (0.7, True, None, 0.0),
-                                     (1.5, True, True, 0.2), (1.6, True, True, 0.1), (1.7, True, False, 0.3),
-                                     (1.8, False, True, 0.0)]:
+    T, L, H = TrackStatus.TRACKING, TrackStatus.LOST, TrackStatus.HIDDEN
+    # (t, status, hand visible, tracked hand's offset from the truth in m)
+    for t, status, visible, off in [(0.5, T, False, 0.0), (0.6, L, False, 0.0), (0.7, T, None, 0.0),
+                                    (1.5, T, True, 0.2), (1.6, T, True, 0.1), (1.7, T, False, 0.3),
+                                    (1.8, L, True, 0.0), (1.85, H, False, 0.5), (1.9, H, True, 0.4)]:
         pos = truth + [off, 0.0, 0.0]
-        obs = HandObservation(t, int(t * 10), TrackStatus.TRACKING if tracked else TrackStatus.LOST,
-                              position_robot=pos if tracked else None)
+        obs = HandObservation(t, int(t * 20), status, position_robot=None if status is L else pos)
         sink.on_frame(SessionFrame(0, None, obs, {}, truth=truth, hand_visible=visible))
     tr = sink.tracking()
-    assert (tr["hidden_frames"], tr["hidden_tracked_frames"], tr["reach_wrong_frames"]) == (3, 2, 2)
+    assert (tr["hidden_frames"], tr["hidden_tracked_frames"], tr["reach_wrong_frames"]) == (4, 2, 2)
+    assert (tr["reported_hidden_frames"], tr["visible_reported_hidden_frames"], tr["lost_visible_frames"]) == (2, 1, 1)
+    assert tr["reach_frames"] == 6 and tr["reach_error_p95_m"] < 0.31  # the hidden frames' 0.4 and 0.5 m are not errors
+    assert np.isnan(sink.hand[-1]).all() and np.isnan(sink.hand[-2]).all() and not np.isnan(sink.hand[-4]).any()
 
 
 @pytest.mark.slow
@@ -246,3 +252,11 @@ def test_eval_of_two_folders_reports_each_apart_as_it_scores_alone(tmp_path, otp
         assert pooled["by_folder"][name] == {"n_motions": alone["n_motions"], "configs": alone["configs"]}
     table = otpviz("eval", tmp_path / "walk", tmp_path / "hesitant", "-c", "paper").stdout
     assert "walk: 6 of them" in table and "hesitant: 6 of them" in table
+    # the Markdown and the dashboard give a table per folder, with the figures of the folder alone
+    md, dash = tmp_path / "r.md", tmp_path / "d.rrd"
+    assert otpviz("eval", tmp_path / "walk", tmp_path / "hesitant", "-c", "paper", "--markdown", md, "--rrd", dash).returncode == 0
+    hesitant = pooled["by_folder"]["hesitant"]["configs"]["paper"]
+    row = f"| `paper` | {100 * hesitant['coarse_box']['all']:.0f} | {100 * hesitant['end_10cm']:.0f} / {100 * hesitant['end_15cm']:.0f} |"
+    for text in (md.read_text(), str([c.to_record_batch().to_pylist() for c in chunks_by_path(dash)["/folders"]])):
+        assert "`walk`: 6 motions" in text and "`hesitant`: 6 motions" in text
+        assert row in text.split("`hesitant`")[1]

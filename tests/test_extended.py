@@ -232,3 +232,43 @@ def test_an_arm_swinging_as_a_person_walks_past_far_away_is_no_reach():
     m = Motion("walk_past", t, hand, robot, chest[0], np.array([0.0, 1.2, 1.1]), 5.0, chest=chest)
     steps = run(m)
     assert all(s.phase is Phase.IDLE and s.ts is None for s in steps)
+
+
+def _hesitant_motion():
+    """A person 1.8 m from the robot reaches out and stops short (the hand ends 1.36 m from the
+    robot), takes the hand back, steps in to 1.25 m and reaches again, to hand over 0.75 m out."""
+    from otpviz.evaluation.datasets import Motion
+    from otpviz.prediction.minjerk import minjerk_progress
+
+    t = np.arange(0.0, 5.0, 1.0 / 30.0)
+    robot = np.array([0.0, 0.0, 1.1])
+    y = 1.8 - 0.55 * np.array([minjerk_progress(min(max((ti - 2.5) / 0.8, 0.0), 1.0)) for ti in t])
+    chest = np.column_stack([np.zeros_like(t), y, np.full_like(t, 1.3)])
+    rest, short, full = np.array([0.2, 0.0, -0.35]), np.array([0.15, -0.45, -0.1]), np.array([0.1, -0.5, -0.05])
+
+    def move(a, b, t0, t1):
+        return lambda ti: a + (b - a) * minjerk_progress(min(max((ti - t0) / (t1 - t0), 0.0), 1.0))
+
+    phases = [(0.5, move(rest, short, 0.5, 1.1)), (1.3, move(short, rest, 1.3, 1.9)), (3.6, move(rest, full, 3.6, 4.2))]
+    rel = np.array([next((f(ti) for t0, f in reversed(phases) if ti >= t0), rest) for ti in t])
+    hand = chest + rel
+    k = int(np.searchsorted(t, 4.2))
+    return Motion("hesitant", t, hand, robot, chest[0], hand[k], float(t[k]), chest=chest)
+
+
+@BOTH
+def test_a_reach_stopped_short_far_from_the_robot_is_abandoned_and_the_next_one_ends_it(cfg):
+    """A hesitant person's first reach comes to its end 1.36 m from the robot: no transfer happens
+    there, so the prediction goes on (ABANDONED, back to waiting) instead of ending, and the reach
+    after stepping in ends it near the reference."""
+    from otpviz.types import Event
+
+    m = _hesitant_motion()
+    steps = run(m, cfg=cfg)
+    abandoned = [s.t for s in steps if Event.ABANDONED in s.events]
+    assert abandoned and 0.9 < abandoned[0] < 2.5, abandoned
+    ended = [s.t for s in steps if s.phase is Phase.ENDED]
+    assert ended and ended[0] > 3.6, ended[:1]
+    assert np.linalg.norm(final(steps) - m.reference_otp) < 0.15
+    after = next(s for s in steps if s.t > abandoned[0])
+    assert after.phase is not Phase.ENDED and after.dynamic is None

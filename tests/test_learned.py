@@ -329,6 +329,25 @@ def test_the_walking_prior_averages_the_networks_and_the_trees(tmp_path):
     np.testing.assert_allclose(prior["none"], 0.0, atol=1e-12)
 
 
+def test_a_standing_person_before_a_reach_gets_the_learnt_prior(tmp_path):
+    """A hesitant person who stops 1.6 m out: before any reach, learned's prediction is its learnt
+    prior (here, with networks that predict the hand itself, the hand), where extended's is the
+    paper's half-way point between robot and chest."""
+    mlp = load_mlp(LEARNED_WEIGHTS)
+    zero = type(mlp)(mlp.mean, mlp.scale, tuple(mlp.layers[:-1]) + ((mlp.layers[-1][0] * 0.0, mlp.layers[-1][1] * 0.0),))
+    path = tmp_path / "hand.npz"
+    zero.save(path, {})
+    robot, chest = np.array([0.0, 0.0, 1.1]), np.array([0.3, 1.6, 1.3])
+    hand = chest + [0.2, 0.0, -0.35]
+    for name in (f"learned:weights_file={path},mlp_share=1", "extended"):
+        pred = make_predictor(resolve_configs([name])[0], robot, chest)
+        for t in np.arange(0.0, 1.0, 1 / 30):
+            step = pred.update(float(t), hand, chest)
+        assert step.phase is Phase.FIXATION  # (a walker's prior would be extended's linear one)
+        expected = hand if name != "extended" else 0.5 * (robot + chest)
+        np.testing.assert_allclose(step.integrated, expected, atol=1e-9)
+
+
 def test_bad_trees_are_a_one_line_error_naming_the_file(tmp_path):
     mlp = load_mlp(LEARNED_WEIGHTS)
     trees = _two_trees()

@@ -271,10 +271,13 @@ def test_live_at_90_fps_logs_every_frame_and_depth_at_30_a_second(tmp_path, otpv
     assert proc.returncode == 0, proc.stderr
     delays = _per_frame(out, "/plots/delay_ms", "Scalars:scalars")
     lost = _per_frame(out, "/plots/frames/lost", "Scalars:scalars")
+    thinned = int(max(v[0] for v in _per_frame(out, "/plots/frames/thinned", "Scalars:scalars").values()))
     depth = sorted(_per_frame(out, "/world/camera/depth", "EncodedDepthImage:blob"))
     assert len(delays) + max(v[0] for v in lost.values()) == n
-    assert np.all(np.diff(depth) >= 3) and len(depth) >= len(delays) // 3 - 1
-    if len(delays) == n:  # no frame lost: exactly the frames due
+    # depth never more often than every 1/30 s, and on every frame due unless the logging fell
+    # behind and let that frame's images go (a busy machine: counted as thinned)
+    assert np.all(np.diff(depth) >= 3) and len(depth) + thinned >= len(delays) // 3 - 1
+    if len(delays) == n and not thinned:  # no frame lost or thinned: exactly the frames due
         assert depth == list(range(0, n, 3))
 
 

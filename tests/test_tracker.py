@@ -401,6 +401,51 @@ def test_track_loss_and_reinitialization_events():
     assert out[4].events == ("reinitialized",)
 
 
+def test_a_hand_running_into_the_image_edge_is_hidden_not_tracked():
+    """A hand moving out of the view at the image's right edge: tracked while clear of it; once
+    the mean-shift neighbourhood crosses the edge, HIDDEN (its position kept, so the track goes
+    on, but not vouched for: part of the hand is beyond the edge), never TRACKING again."""
+    cfg = TrackerConfig()
+    hands = [np.array([0.55 + 0.04 * k, 0.05, 1.0]) for k in range(12)]
+    frames = [depth_frame(person_scene(h, hand_radius_m=0.04).render(SMALL), SMALL, k / 30, k) for k, h in enumerate(hands)]
+    u, v = (int(round(c)) for c in project(SMALL, hands[0]))
+    tracker = HandTracker(initializer=PixelInitializer(u, v), mount=CameraMount())
+    out = [o for f in frames for o in tracker.process(f)]
+    states = []
+    for hand, obs in zip(hands, out):
+        beyond_px = project(SMALL, hand)[0] + SMALL.fx * cfg.d_ms_m / hand[2] - (SMALL.width - 1)  # > 0: past the edge
+        if beyond_px < -3:
+            assert obs.seen, obs.reason
+            assert np.linalg.norm(obs.position - hand) < 0.02
+        elif beyond_px > 3 and obs.status is not TrackStatus.LOST:
+            assert obs.status is TrackStatus.HIDDEN and "edge" in obs.reason and obs.position is not None
+        states.append(obs.status)
+    assert TrackStatus.HIDDEN in states and states.index(TrackStatus.HIDDEN) > 2
+    first = states.index(TrackStatus.HIDDEN)
+    assert not any(s is TrackStatus.TRACKING for s in states[first:])
+
+
+def test_a_session_does_not_feed_predictors_a_hidden_hand():
+    """HIDDEN frames are coasted through, as lost ones are: a predictor is fed only the hand the
+    tracker vouches for."""
+    from otpviz.prediction.otp import PredictorConfig
+    from otpviz.session import Session
+
+    hands = [np.array([0.55 + 0.04 * k, 0.05, 1.0]) for k in range(12)]
+    u, v = (int(round(c)) for c in project(SMALL, hands[0]))
+    session = Session(HandTracker(initializer=PixelInitializer(u, v), mount=CameraMount()), [PredictorConfig()], None)
+    predictor = session.predictors[PredictorConfig().name]
+    fed, coasted = [], []
+    update, coast = predictor.update, predictor.coast
+    predictor.update = lambda t, *a: (fed.append(t), update(t, *a))[1]
+    predictor.coast = lambda t: (coasted.append(t), coast(t))[1]
+    out = [sf for k, h in enumerate(hands)
+           for sf in session.process(depth_frame(person_scene(h, hand_radius_m=0.04).render(SMALL), SMALL, k / 30, k))]
+    hidden = [sf.observation.t for sf in out if sf.observation.status is TrackStatus.HIDDEN]
+    assert hidden and set(hidden) <= set(coasted) and not set(hidden) & set(fed)
+    assert fed == [sf.observation.t for sf in out if sf.observation.seen]
+
+
 def test_hand_jump_faster_than_a_human_is_a_loss():
     tracker = HandTracker(config=TrackerConfig(max_speed_mps=6.0), initializer=PixelInitializer(0, 0), mount=CameraMount())
     hand = np.array([0.15, 0.05, 1.0])

@@ -151,7 +151,7 @@ def test_fit_on_a_subset_reproduces_the_stored_reference_within_training_noise(d
     prov = provenance(out)
     assert prov["settings"] == {"epochs": 5, "seed": 0, "renders": False, "hold_out": 0, "folds": 5}
     assert len(prov["trained_motions"]) == 28 and set(prov["trained_motions"]) <= {f"motion_normal_{i}" for i in SUBSET}
-    assert prov["held_out"] is None and json.loads(json.dumps(prov)) == prov
+    assert prov["held_out"] is None and prov["cv_by_folder"] is None and json.loads(json.dumps(prov)) == prov
     assert all(0 <= v <= 100 for v in prov["cv"]["end_10/15cm"])
 
 

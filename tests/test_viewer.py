@@ -287,8 +287,8 @@ def test_end_to_end_eval_on_a_recording_reports_tracking(tmp_path):
     tr = data["tracking"]
     assert set(tr) == {"frames", "lost_frames", "error_median_m", "error_p95_m", "delay_ms_median", "recordings",
                        "visible_frames", "lost_visible_frames", "reach_frames", "reach_lost_frames",
-                       "hidden_frames", "hidden_tracked_frames", "reach_wrong_frames",
-                       "reach_error_median_m", "reach_error_p95_m", "body_error_median_m", "body_error_p95_m"}
+                       "hidden_frames", "hidden_tracked_frames", "reach_wrong_frames", "reported_hidden_frames",
+                       "visible_reported_hidden_frames", "reach_error_median_m", "reach_error_p95_m", "body_error_median_m", "body_error_p95_m"}
     assert tr["frames"] == n_frames() and tr["error_median_m"] < 0.02
     assert tr["recordings"][BUNDLED.stem]["error_median_m"] == tr["error_median_m"]
     assert data["configs"]["paper"]["end_10cm"] == 1.0
@@ -310,6 +310,68 @@ def test_phases_are_state_timelines(export_rrd):
     states, _ = lane("/states/tracker")
     assert states[:2] == ["initialized", "tracked"]
     assert lane("/states/body")[0][0] == "tracked"
+
+
+def test_a_hidden_track_is_drawn_apart_in_the_rrd(tmp_path):
+    """A hand leaving the view at the image's right edge, tracked into an .rrd and read back: the
+    frames the tracker says hidden have their position at world/hand/hidden (grey) and none at
+    world/hand/position, the others the reverse, and the tracker's lane says "hidden"."""
+    import rerun as rr
+
+    from otpviz.geometry import CameraMount, Intrinsics, project
+    from otpviz.prediction.otp import PredictorConfig
+    from otpviz.session import Session, run
+    from otpviz.sources.analytic import depth_frame, person_scene
+    from otpviz.tracking.init import PixelInitializer
+    from otpviz.tracking.tracker import HandTracker
+    from otpviz.types import TrackStatus
+    from otpviz.viz.app import blueprint_for, session_info
+    from otpviz.viz.rerun_sink import RerunSink
+    from otpviz.viz.rrd_file import saved_rrd
+
+    intr, cfg = Intrinsics.d435_depth(424, 240), PredictorConfig()
+    hands = [np.array([0.55 + 0.04 * k, 0.05, 1.0]) for k in range(12)]
+    frames = [depth_frame(person_scene(h, hand_radius_m=0.04).render(intr), intr, k / 30, k) for k, h in enumerate(hands)]
+    u, v = (int(round(c)) for c in project(intr, hands[0]))
+    session = Session(HandTracker(initializer=PixelInitializer(u, v), mount=CameraMount()), [cfg], None)
+    statuses = {}
+
+    class Statuses:
+        def on_frame(self, sf):
+            statuses[sf.observation.frame_number] = sf.observation.status
+
+        def close(self):
+            pass
+
+    out = tmp_path / "hidden.rrd"
+    rec = rr.RecordingStream("otpviz", recording_id="hidden-track")
+    with saved_rrd(rec, out, blueprint_for([cfg])):
+        run(frames, session, [RerunSink(rec, [cfg.name], session.tracker.mount, session_info("analytic", [cfg], None)), Statuses()])
+    chunks = chunks_by_path(out)
+    hidden = {k for k, s in statuses.items() if s is TrackStatus.HIDDEN}
+    assert hidden and len(hidden) < len(statuses)
+    drawn = {path: {f for f, p in zip(*column(chunks[path], "Points3D:positions")) if p}
+             for path in ("/world/hand/hidden", "/world/hand/position")}
+    assert drawn["/world/hand/hidden"] == hidden
+    assert drawn["/world/hand/position"] == {k for k, s in statuses.items() if s is not TrackStatus.HIDDEN}
+    _, lanes = column(chunks["/states/tracker"], "StateChange:state")
+    assert ["hidden"] in lanes
+
+
+def test_a_hidden_track_and_an_abandoned_reach_show_as_such():
+    """The tracker's lane says hidden, not tracked, for a HIDDEN observation; a predictor's lane
+    goes back to "intent detected" when a reach is abandoned, and the event says why."""
+    from types import SimpleNamespace
+
+    from otpviz.types import Event, HandObservation, Phase, PredictionStep, TrackStatus
+    from otpviz.viz.rerun_sink import describe_event, predictor_state, tracker_state
+
+    hidden = HandObservation(1.0, 30, TrackStatus.HIDDEN, position=np.array([0.8, 0.0, 1.0]))
+    assert tracker_state(hidden) == "hidden" and not hidden.seen
+    assert tracker_state(SimpleNamespace(status=TrackStatus.TRACKING, events=())) == "tracked"
+    abandoned = PredictionStep(t=2.0, phase=Phase.FIXATION, events=(Event.ABANDONED,))
+    assert predictor_state(abandoned, "after the peak") == "intent detected"
+    assert "far from the robot" in describe_event(Event.ABANDONED, abandoned)
 
 
 def test_export_of_a_time_window_with_thinned_heavy_streams(tmp_path, otpviz):

@@ -65,6 +65,8 @@ class EvalSink:
     lost_reach: int = 0
     hidden: int = 0  # frames the sidecar says the hand cannot be seen in
     hidden_tracked: int = 0  # of those, reported tracked: the tracker followed something else
+    reported_hidden: int = 0  # frames the tracker reported HIDDEN (its position not vouched for)
+    visible_reported_hidden: int = 0  # of those, frames the sidecar says the hand can be seen in
     reach_wrong: int = 0  # tracked frames in the last second more than REACH_WRONG_M from the true hand
 
     def on_frame(self, sf: SessionFrame) -> None:
@@ -72,6 +74,7 @@ class EvalSink:
         obs = sf.observation
         self.span_s = (obs.t if self.span_s is None else self.span_s[0], obs.t)
         lost = obs.status is TrackStatus.LOST
+        reported_hidden = obs.status is TrackStatus.HIDDEN
         in_reach = self.transfer_time is not None and self.transfer_time - REACH_WINDOW_S - 1e-6 <= obs.t <= self.transfer_time + 1e-6
         self.lost += lost
         self.visible += bool(sf.hand_visible)
@@ -80,8 +83,10 @@ class EvalSink:
         self.lost_reach += in_reach and lost
         hidden = sf.hand_visible is False
         self.hidden += hidden
-        self.hidden_tracked += hidden and not lost
-        if not lost:
+        self.hidden_tracked += hidden and obs.seen
+        self.reported_hidden += reported_hidden
+        self.visible_reported_hidden += bool(sf.hand_visible) and reported_hidden
+        if obs.seen:
             self.delays_ms.append(obs.delay_ms)
             if sf.truth is not None and obs.position_robot is not None:
                 e = float(np.linalg.norm(obs.position_robot - sf.truth))
@@ -91,7 +96,7 @@ class EvalSink:
                     self.reach_wrong += e > REACH_WRONG_M
         if sf.chest_truth is not None and obs.body_robot is not None:
             self.body_errors_m.append(float(np.linalg.norm(obs.body_robot - sf.chest_truth)))
-        self.hand.append(np.full(3, np.nan) if lost or obs.position_robot is None else obs.position_robot)
+        self.hand.append(obs.position_robot if obs.seen and obs.position_robot is not None else np.full(3, np.nan))
         self.times.append(obs.t)
         self.chest.append(_or_nan(obs.body_robot))
         self.hand_truth.append(_or_nan(sf.truth))
@@ -129,7 +134,8 @@ class EvalSink:
 
     def merge(self, other: EvalSink) -> None:
         """Pool another recording's tracking figures into these."""
-        for k in ("frames", "lost", "visible", "lost_visible", "reach", "lost_reach", "hidden", "hidden_tracked", "reach_wrong"):
+        for k in ("frames", "lost", "visible", "lost_visible", "reach", "lost_reach", "hidden", "hidden_tracked", "reach_wrong",
+                  "reported_hidden", "visible_reported_hidden"):
             setattr(self, k, getattr(self, k) + getattr(other, k))
         for k in ("errors_m", "reach_errors_m", "body_errors_m", "delays_ms"):
             getattr(self, k).extend(getattr(other, k))
@@ -154,6 +160,8 @@ class EvalSink:
             "hidden_frames": self.hidden,
             "hidden_tracked_frames": self.hidden_tracked,
             "reach_wrong_frames": self.reach_wrong,
+            "reported_hidden_frames": self.reported_hidden,
+            "visible_reported_hidden_frames": self.visible_reported_hidden,
             "reach_error_median_m": median(self.reach_errors_m),
             "reach_error_p95_m": p95(self.reach_errors_m),
             "body_error_median_m": median(self.body_errors_m),

@@ -83,15 +83,17 @@ def _details(result: EvalResult, summary: dict) -> list[str]:
     tr = result.tracking
     if tr is not None:
         lines.append(
-            f"tracking: {tr['frames']} frames, {tr['lost_frames']} lost, error median "
+            f"tracking: {tr['frames']} frames, {tr['lost_frames']} lost, {tr.get('reported_hidden_frames', 0)} reported hidden "
+            "(its position not fed to predictors), error median "
             f"{100 * tr['error_median_m']:.1f} cm, p95 {100 * tr['error_p95_m']:.1f} cm, "
             f"delay median {tr['delay_ms_median']:.2f} ms"
         )
         if tr.get("visible_frames"):
-            lines.append(f"  hand in view: {tr['visible_frames']} frames, {tr['lost_visible_frames']} lost")
+            lines.append(f"  hand in view: {tr['visible_frames']} frames, {tr['lost_visible_frames']} lost, "
+                         f"{tr.get('visible_reported_hidden_frames', 0)} reported hidden")
         if tr.get("hidden_frames"):
             lines.append(f"  hand hidden: {tr['hidden_frames']} frames, {tr['hidden_tracked_frames']} reported tracked "
-                         "(the tracker followed something else)")
+                         "(the tracker followed something else, or part of the hand it could see)")
         if tr.get("reach_error_median_m") is not None:
             lines.append(
                 f"  last 1.0 s before the transfer: {tr['reach_frames']} frames, {tr['reach_lost_frames']} lost, "
@@ -151,17 +153,13 @@ def _truth_replay_lines(result: EvalResult) -> list[str]:
     return lines
 
 
-def format_markdown(result: EvalResult, command: str) -> str:
-    """The eval's figures as Markdown tables (for docs/results.md): one row per configuration,
-    headed by the ``command`` that produced them, so every figure in the docs names its source."""
-    summary = result.to_json()["configs"]
+def config_markdown(result: EvalResult) -> list[str]:
+    """One Markdown table row per configuration of ``result`` (its pooled figures)."""
     pct = lambda v: _pct(v).strip()  # noqa: E731
-    lines = [f"`{command}`: {result.n_motions} motions ({result.n_skipped} skipped as invalid); % of motions, "
-             "convergence as the median % of the movement (never = 100).", "",
-             "| config | coarse box | end 10 / 15 cm | 0.2 s before 10 / 15 cm | 0.5 s before 10 / 15 cm "
+    lines = ["| config | coarse box | end 10 / 15 cm | 0.2 s before 10 / 15 cm | 0.5 s before 10 / 15 cm "
              "| converged into 15 cm | ended on time / early / late / never | 90 % region holds the OTP | fitted on |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for name, s in summary.items():
+    for name, s in result.to_json()["configs"].items():
         lead, et = s["lead"], s["end_timing"]
         region = "" if s["spread_coverage_90"] is None else f"{100 * s['spread_coverage_90']:.1f} % of frames"
         lines.append(f"| `{name}` | {pct(s['coarse_box']['all'])} | {pct(s['end_10cm'])} / {pct(s['end_15cm'])} "
@@ -169,6 +167,26 @@ def format_markdown(result: EvalResult, command: str) -> str:
                      f"| {pct(lead['0.5']['in_10cm'])} / {pct(lead['0.5']['in_15cm'])} | {pct(s['convergence_15cm_median'])} "
                      f"| {pct(et['on_time'])} / {pct(et['early'])} / {pct(et['late'])} / {pct(et['never'])} | {region} "
                      f"| {result.trained_on.get(name, 0) or ''} |")
+    return lines
+
+
+def folders_markdown(result: EvalResult) -> list[str]:
+    """For a run over two folders or more: a heading line and a table per folder (walk-by and
+    hesitant motions apart); nothing otherwise."""
+    lines = []
+    for folder, group in result.by_folder().items():
+        lines += ["", f"`{folder}`: {group.n_motions} motions ({group.n_skipped} skipped as invalid).", "",
+                  *config_markdown(group)]
+    return lines
+
+
+def format_markdown(result: EvalResult, command: str) -> str:
+    """The eval's figures as Markdown tables (for docs/results.md): one row per configuration,
+    headed by the ``command`` that produced them, so every figure in the docs names its source;
+    then, for a run over two folders or more, one table per folder."""
+    lines = [f"`{command}`: {result.n_motions} motions ({result.n_skipped} skipped as invalid); % of motions, "
+             "convergence as the median % of the movement (never = 100).", "", *config_markdown(result)]
+    lines += folders_markdown(result)
     rows = truth_replay_rows(result)
     if rows:
         lines += ["", "Where the chain loses: each configuration replayed with the recordings' ground truth in place of the "

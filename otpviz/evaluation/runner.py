@@ -43,6 +43,8 @@ class EvalResult:
     #: config -> how many of the scored motions (by name) it was fitted on, where any: on those
     #: its figures are optimistic
     trained_on: dict[str, int] = field(default_factory=dict)
+    #: config -> the names of the motions it was fitted on (where any), for ``trained_on`` by folder
+    fitted: dict[str, frozenset[str]] = field(default_factory=dict)
     #: folder name -> the names of its motions (or recordings), for a run over two folders or more:
     #: walk-by and hesitant motions (dev, dev-variation) are reported apart as well as together
     groups: dict[str, list[str]] = field(default_factory=dict)
@@ -79,8 +81,10 @@ class EvalResult:
         out = {}
         for folder, names in self.groups.items():
             members = set(names)
+            scores = {c: [m for m in s if m.name in members] for c, s in self.scores.items()}
+            trained_on = {c: n for c, seen in self.fitted.items() if (n := sum(m.name in seen for m in scores[c]))}
             out[folder] = EvalResult(configs=self.configs, skipped={n: w for n, w in self.skipped.items() if n in members},
-                                     scores={c: [m for m in s if m.name in members] for c, s in self.scores.items()})
+                                     scores=scores, trained_on=trained_on, fitted=self.fitted)
         return out
 
 
@@ -123,7 +127,7 @@ def collect(names: list[str], configs: list, per_item: list, failures=()) -> Eva
     fitted = {c.name: trained_motions(c) for c in configs}
     trained_on = {c: n for c, seen in fitted.items() if (n := sum(s.name in seen for s in scores[c]))}
     return EvalResult(configs=[c.name for c in configs], scores=scores, skipped=skipped, failures=list(failures),
-                      trained_on=trained_on)
+                      trained_on=trained_on, fitted={c: seen for c, seen in fitted.items() if seen})
 
 
 #: motion files go to workers in chunks of this many: one takes some 15 ms with every

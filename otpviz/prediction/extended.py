@@ -13,7 +13,9 @@ to the moving body (the human's chest):
   chest) before the reach; reach onset detected on the hand's speed *relative to the chest*, t_0
   and x_0 taken back to where that relative motion began; then the paper's inverted minimum-jerk
   model on the chest-relative hand, with the end time from the relative speed peak (Feature 3),
-  blended in linearly.
+  blended in linearly. A reach whose end time comes with the hand farther than
+  ``end_near_robot_m`` from the robot is abandoned, not ended: a hesitant person's arm swing,
+  step back or reach stopped short is no transfer, and the next reach starts afresh.
 * Velocities are least-squares slopes and ignore samples that jump faster than a hand can move
   (tracking snaps of 0.25-0.57 m in 2-3 frames are in the data).
 
@@ -266,7 +268,7 @@ class ExtendedPredictor:
     def _walking_step(self, hand, c, v_c, events):
         """(prior, weight, dynamic, integrated) for a walking person: the linear prior, and the
         hand itself once the end test fires. The reach model is for standing people."""
-        self.t0, self.peak_done, self.onset_run, self.reach_chest = None, False, 0, None
+        self._abandon_reach()
         prior = self._walking_prior(hand, c, v_c)
         integrated = prior
         if self.started is not None and self._walking_end(hand, prior):
@@ -307,23 +309,32 @@ class ExtendedPredictor:
         if self.t0 is None:
             prior = 0.5 * (self.robot + c)
             return prior, 0.0, None, prior
-        c = self.reach_chest
-        prior = 0.5 * (self.robot + c)
+        prior = 0.5 * (self.robot + self.reach_chest)
         if not self.peak_done:  # no end before the speed peak says when the reach ends
             self.tf = max(self.tf, t + self.dt)
         s = min((t - self.t0) / (self.tf - self.t0), 1.0)
         prog = minjerk_progress(s)
         rel_f = self.x0_rel + (rel - self.x0_rel) / max(prog, 1e-3)
-        dynamic = c + rel_f
+        dynamic = self.reach_chest + rel_f
         weight = s if self.peak_done else min(s, cfg.weight_before_peak)
         if prog < cfg.min_progress:
             weight = 0.0
         integrated = weight * dynamic + (1 - weight) * prior
+        if t >= self.tf and not self._near_robot(self.hand.last):
+            # a hesitant person's arm swing, a step back or a reach stopped short: no transfer
+            # happens out there, so the prediction goes on and a new reach can start
+            self._abandon_reach()
+            events.append(Event.ABANDONED)
+            return self._standing_step(t, c, v_c, rel, events)  # the prior of a person before a reach
         if t >= self.tf:
             self.phase = Phase.ENDED
             integrated = dynamic
             events.append(Event.END_TIME)
         return prior, weight, dynamic, integrated
+
+    def _abandon_reach(self) -> None:
+        self.t0 = self.x0_rel = self.reach_chest = self.tf = None
+        self.peak_done, self.onset_run, self.max_speed = False, 0, 0.0
 
     # -- pieces ------------------------------------------------------------------------------
 

@@ -1,9 +1,10 @@
-"""``learned``: ``extended`` whose walking prior and walking end are learnt on dev motions.
+"""``learned``: ``extended`` whose prior and walking end are learnt on dev motions.
 
 What the models see is only what the depth pipeline gives a predictor: the hand and the chest,
 with their recent history (:class:`ReachFeatures`). A small MLP ensemble and gradient-boosted
 trees (:class:`Trees`) each predict OTP - hand; the walking prior is the mean of their mean and
-``extended``'s linear prior (``mlp_share``). A walking person's reach ends when
+``extended``'s linear prior (``mlp_share``), for a walker and for a standing person before a
+reach (a hesitant person's pause or step back). A walking person's reach ends when
 a second MLP on the same features says the transfer is due (its time-to-transfer estimate reaches
 ``end_ttt_s``). Everything else (walking or standing, the standing person's minimum-jerk reach) is
 ``extended``'s. Each step also gives its 90 % region (:class:`SpreadModel`), calibrated on dev by
@@ -47,7 +48,8 @@ class LearnedConfig(ExtendedConfig):
     of the walking prior and where the time to transfer ends a walking reach."""
 
     name: str = "learned"
-    description: str = "extended, its walking prior half an MLP and trees and its walking end a learnt time to transfer (on the hand and chest)"
+    description: str = ("extended, its prior (walking, and standing before a reach) half an MLP and trees and its walking end "
+                         "a learnt time to transfer (on the hand and chest)")
     weights_file: str = ""
     #: the walking prior is this share of the learnt one (the mean of the MLP's and the trees')
     #: and the rest extended's linear prior. On dev renders (seeds 0, 2) the MLP alone got
@@ -333,6 +335,7 @@ class LearnedPredictor(ExtendedPredictor):
         return super()._observe(t, hand, chest)
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
+        """The learnt prior (robot frame, m), for a walker and for a standing person before a reach."""
         share = self.config.mlp_share
         self._x = self.features.vector(self.robot)
         if self.time_to_transfer is not None and self.started is not None:  # shown while predicting
@@ -348,6 +351,16 @@ class LearnedPredictor(ExtendedPredictor):
         self._prior = (self.t_last, prior)
         return prior
 
+    def _standing_step(self, t, c, v_c, rel, events):
+        """A standing person before a reach: the learnt prior, not extended's half-way point. A
+        hesitant person pauses or steps back on the way, and where they will hand over still
+        follows from where they are and what the hand does (dev-variation's files: the coarse box
+        22 -> 29 %, 0.5 s ahead 29 / 55 -> 37 / 63 %). A reach, once it starts, is extended's."""
+        if self.t0 is not None:
+            return super()._standing_step(t, c, v_c, rel, events)
+        prior = self._walking_prior(self.hand.last, c, v_c)
+        return prior, 0.0, None, prior
+
     def _walking_end(self, hand: np.ndarray, prediction: np.ndarray) -> bool:
         """The transfer is now: near the robot (as extended's test), the estimated time to it has
         run down to ``end_ttt_s``. Called right after the walking prior (its estimate)."""
@@ -356,12 +369,15 @@ class LearnedPredictor(ExtendedPredictor):
         return self._near_robot(hand) and self._ttt <= self.config.end_ttt_s
 
     def coast(self, t: float) -> PredictionStep:
-        """The last step held, its time to the transfer counted down since (s). A walker's hand
-        last seen near the robot that is then lost has mostly left the view beside the robot,
-        where it hands over: the reach ends when the count reaches ``end_ttt_s``, at the last
-        prediction (the hand last seen is behind it)."""
+        """The last step held, its time to the transfer counted down since (s). A hand last seen
+        near the robot that is then lost has mostly left the view beside the robot, where it hands
+        over: the reach ends when the count reaches ``end_ttt_s``, at the last prediction (the hand
+        last seen is behind it). So for a walker and for a standing person before a reach (the
+        chest of a person leaving the view stops moving); a standing person's reach ends as
+        extended's does. Dev renders, seed 0: 8 % of the predictions never ended with the count
+        for walkers alone, 6 % with it for both."""
         step = super().coast(t)
-        if self._ttt is None or self.phase is Phase.ENDED:
+        if self._ttt is None or self.phase is Phase.ENDED or self.t0 is not None:
             return step
         left = self._ttt - max(t - self.t_last, 0.0)
         if not (self._near_robot(self.hand.last) and left <= self.config.end_ttt_s):

@@ -21,8 +21,11 @@ HEAD, NOSE, L_EYE, L_EAR, R_EYE, R_EAR, L_HEEL, R_HEEL = 26, 27, 28, 29, 30, 31,
 
 TEMPLATE_HEIGHT_M = 1.75  # the joint offsets below are a 1.75 m person's; others are scaled
 
-SKIN, SHIRT, PANTS, SHOES, OBJECT = 0, 1, 2, 3, 4
-PART_COLORS = np.array([[224, 172, 140], [40, 90, 170], [50, 50, 60], [30, 30, 30], [220, 60, 40]], dtype=float)
+#: R_HAND_SKIN: the right hand's palm and fingers, drawn as skin; a part of its own, so that a
+#: render can tell the hand's own surface from what lies in front of it
+SKIN, SHIRT, PANTS, SHOES, OBJECT, R_HAND_SKIN = 0, 1, 2, 3, 4, 5
+PART_COLORS = np.array([[224, 172, 140], [40, 90, 170], [50, 50, 60], [30, 30, 30], [220, 60, 40], [224, 172, 140]],
+                       dtype=float)
 
 #: (joint a, joint b, radius m, part): the body drawn as capsules between BODY_34 joints
 CAPSULES = [
@@ -31,13 +34,13 @@ CAPSULES = [
     (L_SHOULDER, L_ELBOW, 0.045, SHIRT), (L_ELBOW, L_WRIST, 0.035, SKIN), (L_WRIST, L_HAND, 0.03, SKIN),
     (L_HAND, L_TIP, 0.025, SKIN),
     (R_SHOULDER, R_ELBOW, 0.045, SHIRT), (R_ELBOW, R_WRIST, 0.035, SKIN), (R_WRIST, R_HAND, 0.03, SKIN),
-    (R_HAND, R_TIP, 0.025, SKIN),
+    (R_HAND, R_TIP, 0.025, R_HAND_SKIN),
     (PELVIS, L_HIP, 0.1, PANTS), (PELVIS, R_HIP, 0.1, PANTS),
     (L_HIP, L_KNEE, 0.075, PANTS), (L_KNEE, L_ANKLE, 0.055, PANTS), (L_ANKLE, L_FOOT, 0.045, SHOES),
     (R_HIP, R_KNEE, 0.075, PANTS), (R_KNEE, R_ANKLE, 0.055, PANTS), (R_ANKLE, R_FOOT, 0.045, SHOES),
 ]
 #: (joint, radius m, part): spheres on top of the capsules (head, palms)
-SPHERES = [(HEAD, 0.1, SKIN), (L_HAND, 0.045, SKIN), (R_HAND, 0.045, SKIN)]
+SPHERES = [(HEAD, 0.1, SKIN), (L_HAND, 0.045, SKIN), (R_HAND, 0.045, R_HAND_SKIN)]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

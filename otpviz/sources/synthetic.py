@@ -155,16 +155,19 @@ def body_mesh(joints: np.ndarray, obj_center: np.ndarray | None = None, obj: str
 # ---------------------------------------------------------------------------------- renderer
 
 
-#: a hand counts as hidden when the surface seen at its centre's pixel is more than this in front
-#: of the centre (the drawn hand's own surface lies at most 5 cm in front of it)
+#: a hand counts as hidden when the first surface seen at its centre's pixel is not the hand's own
+#: (palm and fingers, which reach up to 9.5 cm in front of the centre: the palm sphere's far side)
+#: and lies more than this in front of the centre
 VISIBLE_TOLERANCE_M = 0.06
 
 
 def hand_visible(intr: Intrinsics, mount: CameraMount, clean_depth_m: np.ndarray, hand_robot_m: np.ndarray,
-                 max_range_m: float) -> bool:
+                 max_range_m: float, labels: np.ndarray | None = None) -> bool:
     """The ground truth's visibility rule: the true hand centre projects into the depth image,
-    within the sensor's range, and the first surface along that pixel's ray lies no more than
-    ``VISIBLE_TOLERANCE_M`` in front of it (along the optical axis, noise-free depth)."""
+    within the sensor's range, and the first surface along that pixel's ray is the hand's own
+    (``labels``, the render's part per pixel, says ``R_HAND_SKIN``) or lies no more than
+    ``VISIBLE_TOLERANCE_M`` in front of it (along the optical axis, noise-free depth). Without
+    ``labels`` only the depth test is made, and a hand seen palm first counts as hidden."""
     p = mount.to_camera(hand_robot_m)
     if not 0.0 < p[2] <= max_range_m:
         return False
@@ -172,7 +175,8 @@ def hand_visible(intr: Intrinsics, mount: CameraMount, clean_depth_m: np.ndarray
     if not (0 <= u < intr.width and 0 <= v < intr.height):
         return False
     seen = clean_depth_m[v, u]
-    return bool(seen > 0 and seen >= p[2] - VISIBLE_TOLERANCE_M)
+    own = labels is not None and labels[v, u] == B.R_HAND_SKIN
+    return bool(seen > 0 and (own or seen >= p[2] - VISIBLE_TOLERANCE_M))
 
 
 def hand_center(joints: np.ndarray) -> np.ndarray:
@@ -184,8 +188,8 @@ def hand_center(joints: np.ndarray) -> np.ndarray:
 class Renderer:
     """Ray-casts a body (rebuilt every frame) and a static room from a chest camera."""
 
-    FLOOR, WALL, TABLE = 5, 6, 7
-    STATIC_COLORS = {5: (120, 120, 115), 6: (200, 190, 170), 7: (140, 100, 60)}
+    FLOOR, WALL, TABLE = 10, 11, 12  # after the body's parts (otpviz.sources.body)
+    STATIC_COLORS = {10: (120, 120, 115), 11: (200, 190, 170), 12: (140, 100, 60)}
 
     def __init__(self, intr: Intrinsics, mount: CameraMount, wall_y_m: float = 7.0, table_xy_m=None,
                  threads: int = 0) -> None:
@@ -215,6 +219,7 @@ class Renderer:
         z, labels, normals = self._cast(room.arrays(), self._rays)
         self._room_color = self._shade(labels, normals, self._unit_dirs)
         self._room_depth = np.where(np.isfinite(z), z, 0.0)
+        self._room_labels = labels
 
     def _cast(self, mesh: tuple[np.ndarray, np.ndarray, np.ndarray], rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For ``mesh`` (vertices, triangles, part per triangle): (camera z (m), inf where nothing
@@ -252,7 +257,12 @@ class Renderer:
 
     def render(self, mesh: MeshBuilder) -> tuple[np.ndarray, np.ndarray]:
         """(clean depth (H, W) m, 0 where nothing is hit; color (H, W, 3) uint8) of one frame."""
-        depth, color = self._room_depth.copy(), self._room_color.copy()
+        return self.render_parts(mesh)[:2]
+
+    def render_parts(self, mesh: MeshBuilder) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`render`, and the part seen at each pixel ((H, W) uint8: a body part of
+        otpviz.sources.body, one of the room's, or 255 for nothing)."""
+        depth, color, parts = self._room_depth.copy(), self._room_color.copy(), self._room_labels.copy()
         body = mesh.arrays()
         rows, cols = self._body_window(body[0])
         if rows.stop > rows.start and cols.stop > cols.start:
@@ -262,7 +272,8 @@ class Renderer:
             depth[rows, cols] = np.where(near, z, room_z)
             color[rows, cols] = np.where(near[..., None], self._shade(labels, normals, self._unit_dirs[rows, cols]),
                                          color[rows, cols])
-        return depth, color
+            parts[rows, cols] = np.where(near, labels, parts[rows, cols])
+        return depth, color, parts
 
 
 # ---------------------------------------------------------------------------------- recordings
@@ -361,14 +372,14 @@ def write_recording(
     with RecordingWriter(out, intr, int(round(fps)), depth_scale=DEPTH_SCALE) as writer:
         for k, t in enumerate(motion.t):
             oc = None if motion.obj_center is None else motion.obj_center[k]
-            clean, color = renderer.render(body_mesh(motion.joints[k], oc, motion.obj))
+            clean, color, parts = renderer.render_parts(body_mesh(motion.joints[k], oc, motion.obj))
             noisy = noise.apply(clean, intr.fx, rng)
             units = np.clip(np.round(noisy / DEPTH_SCALE), 0, 65535).astype(np.uint16)
             writer.write(units, float(t), k, color)
             hand = hand_center(motion.joints[k])
             hand_truth.append([round(float(t), 6), *(round(float(c), 5) for c in hand)])
             chest_truth.append([round(float(t), 6), *(round(float(c), 5) for c in motion.joints[k, B.CHEST])])
-            visible.append(hand_visible(intr, motion.mount, clean, hand, noise.max_range_m))
+            visible.append(hand_visible(intr, motion.mount, clean, hand, noise.max_range_m, parts))
             if on_frame is not None:
                 on_frame(k + 1, len(motion.t))
     chest0 = motion.joints[0, B.CHEST]

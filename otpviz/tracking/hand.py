@@ -17,7 +17,7 @@ boundary points: slow, for checking the fast path.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -97,6 +97,11 @@ class HandEstimate:
     approx: np.ndarray
     region: np.ndarray  # (K, 3)
     boundary: np.ndarray  # (M, 3)
+    #: region points on the image's edge (or at the no-depth band at its left): where the surface
+    #: runs on out of view; (0, 3) when the region lies wholly in view
+    at_edge: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    #: where the region's sphere cuts the arm (the cut's mean point), or None when nothing runs on
+    cut_center: np.ndarray | None = None
 
 
 class TrackingFailure(Exception):
@@ -243,6 +248,7 @@ def locate_hand(
     a = int(candidates[np.argmax(score)])
     approx = np.array([X.flat[a], Y.flat[a], z.flat[a]], dtype=np.float32)
     xr, yr = X[region], Y[region]
+    edge = region & _image_edge(intr, bounds, step, z)
     # 5. mean shift (Eq. 1), in 3D
     return HandEstimate(
         position=_mean_shift(cfg, xr, yr, zr, approx),
@@ -250,7 +256,30 @@ def locate_hand(
         approx=approx.astype(np.float64),
         region=np.column_stack([xr, yr, zr]),
         boundary=np.column_stack([X[boundary], Y[boundary], z[boundary]]),
+        at_edge=np.column_stack([X[edge], Y[edge], z[edge]]),
+        cut_center=np.array([float(c[cut].mean()) for c in (X, Y, z)]) if cut.any() else None,
     )
+
+
+def _image_edge(intr: Intrinsics, bounds, step: int, z: np.ndarray) -> np.ndarray:
+    """Which pixels of a window (``bounds``, every ``step``-th pixel, depth ``z`` in m) lie on the
+    image's edge, or within the D435's no-depth band at its left (as wide as the stereo baseline
+    seen at that depth) and the pixel next to it."""
+    u0, u1, v0, v1 = bounds
+    us = np.arange(u0, u1, step)[None, :]
+    vs = np.arange(v0, v1, step)[:, None]
+    return (us < left_band_px(intr, z) + step) | (us >= intr.width - step) | (vs < step) | (vs >= intr.height - step)
+
+
+#: the D435's stereo baseline (m): the left fx * baseline / z pixels of its depth image are seen
+#: by the left imager alone and hold no depth, so what the image's left border cuts ends there
+STEREO_BASELINE_M = 0.05
+
+
+def left_band_px(intr: Intrinsics, z_m):
+    """The width (px) of the no-depth band at the depth image's left for surfaces at camera depth
+    ``z_m`` (m, a scalar or an array; nearer than 0.1 m counts as 0.1 m)."""
+    return intr.fx * STEREO_BASELINE_M / np.maximum(z_m, 0.1)
 
 
 #: the seed is searched within this of x_prev first (m), and taken from there when it lies within

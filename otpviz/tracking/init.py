@@ -17,7 +17,7 @@ import numpy as np
 
 from otpviz.geometry import CameraMount, Intrinsics, column_medians, deproject_pixel, project, ray_table, within
 from otpviz.tracking.body import BodyConfig, BodyStatus, grid_blobs
-from otpviz.tracking.hand import depth_to_meters
+from otpviz.tracking.hand import depth_to_meters, left_band_px
 from otpviz.types import HANDS, Frame
 
 
@@ -355,7 +355,7 @@ class DepthInitializer(Initializer):
         # the arm's end in view: the region's point farthest from the shoulder
         end = region_cam[int(np.argmax(np.sum((region_cam - self.mount.to_camera(shoulder)) ** 2, axis=1)))]
         uv = project(intr, end)
-        if uv is None or uv[0] - _left_band_px(intr, float(end[2])) >= BAND_MARGIN_PX:
+        if uv is None or uv[0] - left_band_px(intr, float(end[2])) >= BAND_MARGIN_PX:
             return ""
         return (f"the {self.hand} arm runs into the image's left no-depth band {reach:.2f} m from the shoulder: "
                 "the hand is in the band, out of sight")
@@ -500,9 +500,6 @@ def _on_leg(pts: np.ndarray, p: np.ndarray, axis: np.ndarray) -> bool:
     return int(near.sum()) >= LEG_MIN_POINTS
 
 
-#: the D435's stereo baseline (m): the left fx * baseline / z pixels of its depth image are seen
-#: by the left imager alone and hold no depth, so what the image's left border cuts ends there
-STEREO_BASELINE_M = 0.05
 #: an arm's end with the image's border this close is a limb cut by the border, not a hand (dev
 #: renders, seeds 0 / 1: the last second's p95 10.1 -> 7.3 cm and 11.6 -> 7.7 cm; 6 cm gave 7.9
 #: and 8.8, 15 cm the same as 10 cm)
@@ -526,12 +523,6 @@ REACHING_AHEAD_M = BodyConfig.reach_ahead_m
 REANCHOR_DROP_M = 0.25
 
 
-def _left_band_px(intr: Intrinsics, z_m):
-    """The width (px) of the no-depth band at the depth image's left for surfaces at camera depth
-    ``z_m`` (m, a scalar or an array; nearer than 0.1 m counts as 0.1 m)."""
-    return intr.fx * STEREO_BASELINE_M / np.maximum(z_m, 0.1)
-
-
 def _reaching_over(body, hand: np.ndarray, found: np.ndarray) -> bool:
     """Whether ``hand`` (robot frame), tracked out in front of the body, lies well above what a
     re-anchor ``found``: mean shift slides off a reaching hand onto its forearm, never half a metre
@@ -549,7 +540,7 @@ def _at_border(body, intr: Intrinsics) -> np.ndarray:
     its four sides, and on the left the no-depth band at each cell's depth."""
     z = body.depth
     cols = np.arange(z.shape[1], dtype=np.float32) * body.stride
-    border = cols[None, :] <= _left_band_px(intr, z) + 1.5 * body.stride
+    border = cols[None, :] <= left_band_px(intr, z) + 1.5 * body.stride
     border[:, -2:] = True
     border[:2, :] = True
     border[-2:, :] = True

@@ -240,6 +240,23 @@ class HandTracker:
             return "the hand is leaving the view with the person"
         return ""
 
+    @staticmethod
+    def _cut_by_edge(est) -> str:
+        """Why the hand ``est`` found is not wholly in sight ("" if it is): its region runs on out
+        of view (at the image's edge or into the no-depth band at its left) farther out along the
+        arm than the hand's estimate, so the end of the arm may lie beyond what is seen. Where the
+        arm leaves the region's sphere in view (the cut) says which way "out along the arm" is; a
+        region the sphere does not cut in view is all there is of the arm in view, and with a
+        part beyond the edge it may be the arm's stump as well as its hand. A forearm running out
+        of view behind a hand in view (an arm reaching in) runs out nearer the cut than the hand."""
+        if not len(est.at_edge):
+            return ""
+        if est.cut_center is not None:
+            out = float(np.max(np.linalg.norm(est.at_edge - est.cut_center, axis=1)))
+            if out <= float(np.linalg.norm(est.position - est.cut_center)):
+                return ""
+        return "the hand runs into the image's edge: part of it, or all, is out of view"
+
     def _lost(self, frame: Frame, started: float, reason: str) -> HandObservation:
         self.stats.lost += 1
         self._prev = None
@@ -247,6 +264,10 @@ class HandTracker:
         return self._observe(frame, TrackStatus.LOST, started, reason=reason, events=("track_lost",))
 
     def _observe(self, frame, status, started, est=None, velocity=None, reason="", events=()) -> HandObservation:
+        if est is not None and status is not TrackStatus.LOST:
+            why = self._cut_by_edge(est)
+            if why:
+                status, reason = TrackStatus.HIDDEN, why
         ready = self.clock()
         events = tuple(self._pending_events) + tuple(events)
         self._pending_events.clear()

@@ -251,14 +251,20 @@ def fit(data: TrainingData, settings: FitSettings, workers: int | None = None,
             progress(f"training on {len(data.train)} motions: {settings.folds} folds, then all", settings.folds + 1) as bar:
         work = Path(tmp)
         folds, spread = cross_validation(data, settings, work, tracked, on_fold=lambda: bar.update(1))
-        cv = headline([s for cfg, ms in folds for s in scores(cfg, ms)])
+        cv_scores = [s for cfg, ms in folds for s in scores(cfg, ms)]
+        cv = headline(cv_scores)
+        # walk-by and hesitant motions (dev, dev-variation) apart: a model can help one and hurt the other
+        folder_of = {name: p.parent.name for name, p in data.files.items()}
+        cv_by_folder = {f: headline([s for s in cv_scores if folder_of[s.name] == f]) for f in data.folders} \
+            if len(data.folders) > 1 else None
         nets = train_all(data.train, settings, settings.seed, tracked)
         bar.update(1)
         held = headline(scores(config(save_weights(nets, work / "final.npz", spread)), data.held_out)) if data.held_out else None
-    return nets, spread, provenance(data, settings, spread, cv, held)
+    return nets, spread, provenance(data, settings, spread, cv, held, cv_by_folder)
 
 
-def provenance(data: TrainingData, settings: FitSettings, spread: SpreadModel, cv: dict, held: dict | None) -> dict:
+def provenance(data: TrainingData, settings: FitSettings, spread: SpreadModel, cv: dict, held: dict | None,
+               cv_by_folder: dict | None = None) -> dict:
     s = settings
     renders = (f"; and each motion rendered from its skeleton (otpviz synth {RENDER_RESOLUTION[0]}x{RENDER_RESOLUTION[1]} at "
                f"{RENDER_FPS} fps, noise seed{'s' * (len(RENDER_SEEDS) > 1)} {', '.join(map(str, RENDER_SEEDS))}) and tracked "
@@ -290,6 +296,7 @@ def provenance(data: TrainingData, settings: FitSettings, spread: SpreadModel, c
         "spread": f"sigma per axis (rows walking, standing, ended, ensemble gain) = {np.round(spread.sigma_m, 4).tolist()} m, "
                   f"90 % region = {spread.scale_90:.3f} sigma; fitted on the cross-validated predictions",
         "cv": cv,
+        "cv_by_folder": cv_by_folder,
         "held_out": held,
         "numpy": np.__version__,
         "otpviz": __version__,

@@ -20,7 +20,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from otpviz.evaluation.metrics import FINE_BOXES_M, LEAD_CURVE_S, MOVEMENT_PCT
-from otpviz.evaluation.report import REPLAY_COLUMNS, truth_replay_rows
+from otpviz.evaluation.report import REPLAY_COLUMNS, folders_markdown, truth_replay_rows
 from otpviz.evaluation.runner import EvalResult
 from otpviz.viz.rerun_sink import BOXES
 from otpviz.viz.rrd_file import saved_rrd
@@ -36,7 +36,9 @@ def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
     # its own application: the viewer keeps one blueprint per application, and a session's
     # recording opened after a dashboard would otherwise show the dashboard's layout
     rec = rr.RecordingStream(DASHBOARD_APP, recording_id=f"otpviz-eval-{title}")
-    with saved_rrd(rec, path, dashboard_blueprint(list(parts.values()), result.tracking is not None, bool(result.truth_replays))):
+    blueprint = dashboard_blueprint(list(parts.values()), result.tracking is not None, bool(result.truth_replays),
+                                    bool(result.groups))
+    with saved_rrd(rec, path, blueprint):
         for name, part in parts.items():
             scores = result.scores[name]
             _movement(rec, part, scores)
@@ -45,6 +47,9 @@ def write_dashboard(result: EvalResult, path: Path, title: str) -> None:
         _browse(rec, parts, result)
         if result.tracking is not None:
             rec.log("tracking", rr.TextDocument(tracking_markdown(result.tracking), media_type=rr.MediaType.MARKDOWN),
+                    static=True)
+        if result.groups:  # walk-by and hesitant motions apart
+            rec.log("folders", rr.TextDocument("\n".join(folders_markdown(result)).strip(), media_type=rr.MediaType.MARKDOWN),
                     static=True)
         if result.truth_replays:
             rec.log("replays", rr.TextDocument(replays_markdown(result), media_type=rr.MediaType.MARKDOWN), static=True)
@@ -164,10 +169,12 @@ def replays_markdown(result: EvalResult) -> str:
     return "\n".join(lines)
 
 
-def dashboard_blueprint(parts: list[str], tracking: bool = False, replays: bool = False) -> rrb.Blueprint:
+def dashboard_blueprint(parts: list[str], tracking: bool = False, replays: bool = False,
+                        folders: bool = False) -> rrb.Blueprint:
     """Per-axis error over the movement (a tab per configuration), the share inside the boxes over
-    the movement and against lead time, the per-motion table, and for recordings the tracking
-    figures and where the chain loses (the truth replays)."""
+    the movement and against lead time, the per-motion table, for a run over several folders each
+    folder's figures, and for recordings the tracking figures and where the chain loses (the truth
+    replays)."""
     error_tabs = [rrb.TimeSeriesView(name=f"|error| over the movement: {p} (m)", origin=f"movement/error/{p}")
                   for p in parts]
     return rrb.Blueprint(
@@ -184,6 +191,7 @@ def dashboard_blueprint(parts: list[str], tracking: bool = False, replays: bool 
                 rrb.Tabs(
                     rrb.Spatial3DView(name="the motion (step the motion timeline)", origin="motion"),
                     rrb.TextDocumentView(name="its figures", origin="motion/figures"),
+                    *([rrb.TextDocumentView(name="by folder", origin="folders")] if folders else []),
                     *([rrb.TextDocumentView(name="tracking", origin="tracking")] if tracking else []),
                     *([rrb.TextDocumentView(name="where the chain loses", origin="replays")] if replays else []),
                 ),

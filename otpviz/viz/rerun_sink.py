@@ -41,6 +41,8 @@ REGION, BOUNDARY, SEED, APPROX, HAND, TRAIL, TRUTH = (
     _rgb(90, 170, 255), _rgb(255, 220, 0), _rgb(0, 255, 255), _rgb(255, 120, 0), _rgb(255, 255, 255), _rgb(200, 200, 200), _rgb(0, 255, 0))
 SPREAD = np.array([[255, 255, 255, 110]], dtype=np.uint8)  # the 90 % region: a faint wireframe
 _NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to draw this frame
+#: a HIDDEN track's position: grey, as a position the tracker does not vouch for
+HIDDEN_HAND = _rgb(150, 150, 150)
 REGION_MAX_POINTS = 1500
 BODY_MAX_POINTS = 300
 TRAIL_FRAMES = 45
@@ -302,6 +304,7 @@ class RerunSink:
             "world/hand/seed": (SEED, 0.012, "seed"),
             "world/hand/approx": (APPROX, 0.012, "x_approx"),
             "world/hand/position": (HAND, 0.02, "hand"),
+            "world/hand/hidden": (HIDDEN_HAND, 0.02, "hidden hand: the track's position, not fed to predictors"),
             "world/hand/truth": (TRUTH, 0.01, "true hand"),
             "world/body/chest": (BODY, 0.03, "chest"),
             "world/body/shoulders": (BODY, 0.02, None),
@@ -357,7 +360,7 @@ class RerunSink:
         mount = self.mount
         to_robot = (lambda p: mount.to_robot(p)) if mount is not None else (lambda p: p)
         if obs.status is TrackStatus.LOST or obs.position is None:
-            for path in ("region", "boundary", "seed", "approx", "position"):
+            for path in ("region", "boundary", "seed", "approx", "position", "hidden"):
                 self._columns.points(f"world/hand/{path}", _NONE)
         else:
             region = obs.region
@@ -369,7 +372,9 @@ class RerunSink:
                 self._columns.points("world/hand/boundary", to_robot(obs.boundary))
             self._columns.points("world/hand/seed", to_robot(obs.seed)[None])
             self._columns.points("world/hand/approx", to_robot(obs.approx)[None])
-            self._columns.points("world/hand/position", pos[None])
+            # a hidden track's position is drawn apart: it is not the hand's, as far as the tracker can tell
+            self._columns.points("world/hand/position", pos[None] if obs.seen else _NONE)
+            self._columns.points("world/hand/hidden", _NONE if obs.seen else pos[None])
             self._trail = (self._trail + [pos])[-TRAIL_FRAMES:]
             if len(self._trail) > 1:
                 rec.log("world/hand/trail", rr.LineStrips3D.from_fields(strips=[np.array(self._trail)]))
@@ -632,9 +637,11 @@ def _encode(depth: np.ndarray | None, color: np.ndarray | None) -> tuple[bytes |
 
 
 def tracker_state(obs) -> str:
-    """The tracker's lane: initialized, tracked, lost, re-anchored."""
+    """The tracker's lane: initialized, tracked, hidden, lost, re-anchored."""
     if obs.status is TrackStatus.LOST:
         return "lost"
+    if obs.status is TrackStatus.HIDDEN:
+        return "hidden"
     if "reanchored" in obs.events:
         return "re-anchored"
     if obs.status is TrackStatus.INITIALIZED:
@@ -647,6 +654,8 @@ def predictor_state(step, previous: str | None) -> str:
     ended."""
     if step.phase is Phase.ENDED:
         return "ended"
+    if Event.ABANDONED in step.events:  # the reach ended far from the robot: waiting for another
+        return "intent detected"
     if Event.PEAK in step.events or previous == "after the peak":
         return "after the peak"
     if step.phase is Phase.BLENDING:
@@ -671,6 +680,8 @@ def describe_event(e: Event, step) -> str:
         return f"end of prediction: the estimated time to the transfer ran out ({step.time_to_transfer_s:+.2f} s)"
     if e is Event.END_TIME:
         return "end of prediction: t_f reached"
+    if e is Event.ABANDONED:
+        return "reach abandoned: it came to its end far from the robot (a pause, a step back); the prediction goes on"
     return "end of prediction: hand moving away"
 
 
