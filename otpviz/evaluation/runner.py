@@ -40,14 +40,17 @@ class EvalResult:
     #: -> the scores with the truth in place of a tracker's output (in the order of ``scores``)
     truth_replays: dict[str, dict[str, list[MotionScore]]] = field(default_factory=dict)
     failures: list = field(default_factory=list)  # items that could not be scored: parallel.Failure
-    #: config -> how many of the scored motions (by name) it was fitted on, where any: on those
-    #: its figures are optimistic
-    trained_on: dict[str, int] = field(default_factory=dict)
-    #: config -> the names of the motions it was fitted on (where any), for ``trained_on`` by folder
+    #: config -> the names of the motions it was fitted on, where any (see ``trained_on``)
     fitted: dict[str, frozenset[str]] = field(default_factory=dict)
     #: folder name -> the names of its motions (or recordings), for a run over two folders or more:
     #: walk-by and hesitant motions (dev, dev-variation) are reported apart as well as together
     groups: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def trained_on(self) -> dict[str, int]:
+        """Config -> how many of the scored motions (by name) it was fitted on, where any: on
+        those its figures are optimistic."""
+        return {c: n for c, seen in self.fitted.items() if (n := sum(s.name in seen for s in self.scores[c]))}
 
     @property
     def n_skipped(self) -> int:
@@ -67,8 +70,8 @@ class EvalResult:
         }
         if self.tracking is not None:
             out["tracking"] = self.tracking
-        if self.trained_on:
-            out["trained_on"] = self.trained_on
+        if trained_on := self.trained_on:
+            out["trained_on"] = trained_on
         if self.truth_replays:
             out["truth_replays"] = {name: {c: summarize(s) for c, s in per.items()} for name, per in self.truth_replays.items()}
         if self.groups:
@@ -81,10 +84,9 @@ class EvalResult:
         out = {}
         for folder, names in self.groups.items():
             members = set(names)
-            scores = {c: [m for m in s if m.name in members] for c, s in self.scores.items()}
-            trained_on = {c: n for c, seen in self.fitted.items() if (n := sum(m.name in seen for m in scores[c]))}
             out[folder] = EvalResult(configs=self.configs, skipped={n: w for n, w in self.skipped.items() if n in members},
-                                     scores=scores, trained_on=trained_on, fitted=self.fitted)
+                                     scores={c: [m for m in s if m.name in members] for c, s in self.scores.items()},
+                                     fitted=self.fitted)
         return out
 
 
@@ -124,10 +126,9 @@ def collect(names: list[str], configs: list, per_item: list, failures=()) -> Eva
             continue
         for c in configs:
             scores[c.name].append(result[c.name])
-    fitted = {c.name: trained_motions(c) for c in configs}
-    trained_on = {c: n for c, seen in fitted.items() if (n := sum(s.name in seen for s in scores[c]))}
+    fitted = {c.name: seen for c in configs if (seen := trained_motions(c))}
     return EvalResult(configs=[c.name for c in configs], scores=scores, skipped=skipped, failures=list(failures),
-                      trained_on=trained_on, fitted={c: seen for c, seen in fitted.items() if seen})
+                      fitted=fitted)
 
 
 #: motion files go to workers in chunks of this many: one takes some 15 ms with every
