@@ -96,7 +96,7 @@ class Session:
         seen = self._hand is not None and obs.seen
         for name, pred in self.predictors.items():
             try:
-                self._last[name] = pred.update(obs.t, self._hand, obs.body_robot) if seen else pred.coast(obs.t)
+                self._last[name] = pred.update(obs.t, self._hand, obs.body_robot) if seen else pred.coast(obs.t, obs.body_robot)
             except ValueError as exc:  # an observation the predictor refuses: its last step holds
                 log.debug("%s: %s", name, exc)
                 self._last[name] = held_step(self._last.get(name), obs.t)

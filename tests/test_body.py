@@ -171,6 +171,19 @@ def test_a_person_walking_in_from_the_edge_of_the_view():
                for k in (first_in, first_in + 1) if out[k][1].position_robot is not None) < 0.05
 
 
+def test_a_person_who_stops_with_the_torso_cut_by_the_edge_stays_where_they_stopped():
+    """A person walks towards the image's right edge and stops there, the torso cut (partial) for
+    a second: the chest stays with them, held at the visible torso's range and beyond its inner
+    edge. The track's constant-velocity prediction carried them on 0.2 m out of view."""
+    xs = [*np.linspace(0.6, 1.5, 19), *[1.5] * 30]
+    poses = [standing(x=x, y=1.8, facing=(0.0, -1.0)) for x in xs]
+    out = track(poses)
+    cut = [k for k, (e, _) in enumerate(out) if e.status is BodyStatus.PARTIAL]
+    assert len([k for k in cut if k >= 19]) == 30  # partial all the while they stand there
+    for k in cut:
+        assert np.linalg.norm(out[k][0].chest[:2] - poses[k][B.CHEST][:2]) < 0.06, k
+
+
 def test_a_hand_reaching_into_view_from_a_cut_torso_stays_tracked():
     """The torso cut by the image's right edge and never tracked (the body says lost, but a
     person in view): the hand reaching into the middle of the image is tracked in every frame.

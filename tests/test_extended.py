@@ -272,3 +272,51 @@ def test_a_reach_stopped_short_far_from_the_robot_is_abandoned_and_the_next_one_
     assert np.linalg.norm(final(steps) - m.reference_otp) < 0.15
     after = next(s for s in steps if s.t > abandoned[0])
     assert after.phase is not Phase.ENDED and after.dynamic is None
+
+
+@BOTH
+def test_a_person_seen_while_the_hand_is_not_is_still_followed(cfg):
+    """The hand out of sight while the walker comes on (the predictor coasts, the chest is
+    tracked), then the hand seen while the body is lost for a while (the torso cut off by the
+    image's edge):
+    the prediction starts on the chest seen last, within ``start_distance_m``, and ends where
+    the hand stops. Coasting used to drop the chest, so the prediction stayed idle on the chest
+    from before the hand went out of sight, 2.7 m out."""
+    m = walking_take()
+    pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
+    hidden, body_lost = (m.t >= 0.2) & (m.t < 1.3), (m.t >= 1.3) & (m.t < 1.6)
+    steps = [pred.coast(float(t), m.chest[k]) if hidden[k] else pred.update(float(t), m.hand[k], None if body_lost[k] else m.chest[k])
+             for k, t in enumerate(m.t)]
+    first_seen = int(np.argmax(body_lost))
+    assert steps[first_seen - 1].phase is Phase.IDLE and steps[first_seen].phase is not Phase.IDLE
+    assert np.linalg.norm(final(steps) - m.reference_otp) < 0.05
+
+
+@BOTH
+def test_a_reach_whose_hand_is_lost_after_its_speed_peak_ends_at_its_end_time(cfg):
+    """A standing person's reach near the robot whose hand leaves the view after the speed peak
+    (it goes out of view beside the robot): t_f is known, so the reach ends then, at its last
+    dynamic estimate, instead of holding its blend for good. Lost before the peak, it holds."""
+    from otpviz.types import Event
+
+    m = exact_reach()
+    pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
+    steps, lost_from = [], None
+    for k, t in enumerate(m.t):
+        if lost_from is None:
+            steps.append(pred.update(float(t), m.hand[k], m.chest[k]))
+            if Event.PEAK in steps[-1].events:
+                lost_from, tf, dynamic = float(t) + 0.05, steps[-1].tf, steps[-1].dynamic
+        else:
+            steps.append(pred.update(float(t), m.hand[k], m.chest[k]) if t < lost_from else pred.coast(float(t), m.chest[k]))
+    assert lost_from is not None and steps[-1].phase is Phase.ENDED
+    end = next(s for s in steps if s.phase is Phase.ENDED)
+    assert Event.END_TIME in end.events and abs(end.t - tf) <= 1 / 30 + 1e-9
+    assert np.linalg.norm(end.integrated - m.reference_otp) < 0.05
+
+    before_peak = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
+    held = []
+    for k, t in enumerate(m.t):
+        started = held and held[-1].t0 is not None and held[-1].ts is not None
+        held.append(before_peak.coast(float(t), m.chest[k]) if started else before_peak.update(float(t), m.hand[k], m.chest[k]))
+    assert held[-1].phase is not Phase.ENDED

@@ -438,7 +438,7 @@ def test_a_session_does_not_feed_predictors_a_hidden_hand():
     fed, coasted = [], []
     update, coast = predictor.update, predictor.coast
     predictor.update = lambda t, *a: (fed.append(t), update(t, *a))[1]
-    predictor.coast = lambda t: (coasted.append(t), coast(t))[1]
+    predictor.coast = lambda t, *a: (coasted.append(t), coast(t, *a))[1]
     out = [sf for k, h in enumerate(hands)
            for sf in session.process(depth_frame(person_scene(h, hand_radius_m=0.04).render(SMALL), SMALL, k / 30, k))]
     hidden = [sf.observation.t for sf in out if sf.observation.status is TrackStatus.HIDDEN]

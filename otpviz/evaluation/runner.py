@@ -23,7 +23,7 @@ def predict_motion(motion: Motion, config: PredictorConfig) -> list[PredictionSt
     seen = np.isfinite(motion.hand).all(axis=1)
     return [
         predictor.update(float(t), motion.hand[k], None if chest is None else chest[k]) if seen[k]
-        else predictor.coast(float(t))
+        else predictor.coast(float(t), None if chest is None else chest[k])
         for k, t in enumerate(motion.t)
     ]
 

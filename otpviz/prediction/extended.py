@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -224,10 +224,28 @@ class ExtendedPredictor:
         )
         return self.last
 
-    def coast(self, t: float) -> PredictionStep:
+    def coast(self, t: float, body_position=None) -> PredictionStep:
         """The step in force at ``t`` (s), a frame where the hand is not seen: the last one held,
-        without its events (the walking end and the standing one look at the hand)."""
-        return held_step(self.last, t)
+        without its events (the walking end looks at the hand). The chest, if tracked, still
+        feeds its tracks: a person whose hand is out of sight walks on, and the next step must
+        know where they are (dev-variation renders: a hand hidden while the person came within
+        ``start_distance_m`` left the prediction idle on an old chest). A standing person's reach past its
+        speed peak still ends at t_f, at its last dynamic estimate, if the hand was last seen near
+        the robot: a hand lost in the final approach has mostly gone out of view beside the robot,
+        where it hands over (dev-variation renders, seed 0: 3 of the 9 predictions that never
+        ended). Farther out the reach is held, not abandoned: nothing says it stopped short."""
+        chest = self._chest(body_position)
+        if chest is not None and self.phase is not Phase.ENDED:
+            self.body.add(t, chest)
+            self.recent_body.add(t, chest)
+        step = held_step(self.last, t)
+        if (self.phase is Phase.ENDED or self.t0 is None or not self.peak_done or t < self.tf
+                or self.last.dynamic is None or not self._near_robot(self.hand.last)):
+            return step
+        self.phase = Phase.ENDED
+        self.last = replace(step, phase=Phase.ENDED, integrated=self.last.dynamic.copy(), weight=1.0,
+                            events=(Event.END_TIME,))
+        return self.last
 
     def _spread(self, walking: bool) -> np.ndarray | None:
         """The 90 % region's half-axes around this step's prediction (m); extended gives none."""

@@ -25,6 +25,7 @@ import numpy as np
 
 from otpviz.kinematics import least_squares_velocity, limit_speed
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
+from otpviz.prediction.otp import body_point
 from otpviz.types import Event, Phase, PredictionStep
 
 #: the shipped weights (otpviz fit writes them)
@@ -284,9 +285,10 @@ class ReachFeatures:
         self.hand = _Track(max(FEATURE_LAGS_S) + 0.1, max_speed_mps, max_rejected)
         self.chest = _Track(CHEST_VELOCITY_S, max_speed_mps, max_rejected)
 
-    def add(self, t: float, hand: np.ndarray, chest: np.ndarray | None) -> None:
-        """A frame's hand and chest; chest None: lost (its track keeps the last)."""
-        self.hand.add(t, hand)
+    def add(self, t: float, hand: np.ndarray | None, chest: np.ndarray | None) -> None:
+        """A frame's hand and chest; None: not seen (its track keeps the last)."""
+        if hand is not None:
+            self.hand.add(t, hand)
         if chest is not None:
             self.chest.add(t, chest)
 
@@ -368,7 +370,7 @@ class LearnedPredictor(ExtendedPredictor):
             return super()._walking_end(hand, prediction)
         return self._near_robot(hand) and self._ttt <= self.config.end_ttt_s
 
-    def coast(self, t: float) -> PredictionStep:
+    def coast(self, t: float, body_position=None) -> PredictionStep:
         """The last step held, its time to the transfer counted down since (s). A hand last seen
         near the robot that is then lost has mostly left the view beside the robot, where it hands
         over: the reach ends when the count reaches ``end_ttt_s``, at the last prediction (the hand
@@ -376,7 +378,9 @@ class LearnedPredictor(ExtendedPredictor):
         chest of a person leaving the view stops moving); a standing person's reach ends as
         extended's does. Dev renders, seed 0: 8 % of the predictions never ended with the count
         for walkers alone, 6 % with it for both."""
-        step = super().coast(t)
+        if self.phase is not Phase.ENDED:
+            self.features.add(t, None, body_point(body_position))
+        step = super().coast(t, body_position)
         if self._ttt is None or self.phase is Phase.ENDED or self.t0 is not None:
             return step
         left = self._ttt - max(t - self.t_last, 0.0)

@@ -194,9 +194,13 @@ class OTPPredictor:
                 events.append(Event.DYNAMIC_USABLE)
         return self._predict(t, x, v, speed, events)
 
-    def coast(self, t: float) -> PredictionStep:
+    def coast(self, t: float, body_position=None) -> PredictionStep:
         """The step in force at ``t`` (s), a frame where the hand is not seen: the last one held
-        (minimum jerk needs the hand to say where the reach ends), without its events."""
+        (minimum jerk needs the hand to say where the reach ends), without its events. The body,
+        if tracked, is kept as :meth:`update` keeps it."""
+        body = body_point(body_position)
+        if body is not None:
+            self._body = body
         return held_step(self._last, t)
 
     # -- internals ---------------------------------------------------------------------------

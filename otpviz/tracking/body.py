@@ -71,6 +71,10 @@ class BodyConfig:
     velocity_window_s: float = 0.5  # chest velocity: least-squares slope over this span
     heading_speed_mps: float = 0.6  # from this walking speed on, the heading leans on the walking direction
     max_predict_s: float = 1.0  # a cut torso is predicted at most this long
+    #: a torso cut by one edge of the image has its chest this far beyond the inner edge of what
+    #: is in view (m, across the camera's view). Dev and dev-variation renders, seed 0, 10th-90th
+    #: percentile 0.13-0.44 m; kept there, the cut chest's error p90 31 -> 16 cm
+    cut_offset_m: tuple[float, float] = (0.13, 0.45)
 
     def __post_init__(self) -> None:
         ok = (
@@ -79,7 +83,7 @@ class BodyConfig:
             and 0.0 < self.min_part_m2 <= self.min_area_m2 < 5.0
             and 0.05 <= self.max_jump_m <= 5.0 and 0.3 < self.chest_ratio < 1.0 and 0.0 < self.band[0] < self.band[1] < 1.0
             and 0.0 <= self.torso_depth_m <= 0.5 and 0.5 <= self.default_height_m <= 2.5 and self.velocity_window_s > 0
-            and 0.0 <= self.hold_m <= 2.0
+            and 0.0 <= self.hold_m <= 2.0 and 0.0 <= self.cut_offset_m[0] <= self.cut_offset_m[1] <= 2.0
         )
         if not ok:
             raise ValueError("body config: absurd parameter value")
@@ -136,6 +140,7 @@ class BodyTracker:
         self._chests: deque[tuple[float, float, float, float]] = deque()
         self._last: BodyEstimate | None = None
         self._measured_t = -math.inf
+        self._cut_offset_m: float | None = None  # a cut torso's chest beyond its inner edge, while cut
 
     # -- per frame ---------------------------------------------------------------------------
 
@@ -188,7 +193,8 @@ class BodyTracker:
         est = BodyEstimate(t=t, status=BodyStatus.TRACKED, height_m=height, stride=k, mask=mask, points=pts, depth=z,
                            in_view=True)
         cut_side = bool(mask[:, 0].any() or mask[:, -1].any())
-        cut = band.sum() < 8 or (cut_side and self._torso_cut(mask, pts, height))
+        cut_at = self._torso_cut(mask, pts, height) if cut_side else ()
+        cut = band.sum() < 8 or bool(cut_at)
         if cut:
             # what is in view of a cut torso lies to one side of its axis: predict, and with no
             # track yet say the torso is not in view rather than guess
@@ -196,6 +202,9 @@ class BodyTracker:
                 lost.in_view = True
                 return self._lose(lost, "the person's torso is not in view (cut by the edge of the image)")
             chest = predicted
+            if len(cut_at) == 1 and band.sum() >= 8:
+                chest = self._cut_chest(body[band], predicted, cut_at[0])
+                self._measured_t = t
         else:
             front = column_medians(body[band])
             ray = front[:2] - np.asarray(self.mount.position_m[:2])
@@ -207,7 +216,7 @@ class BodyTracker:
                 # own, so a person who walks off with the arm out would be held for good
                 if abs(float((chest[:2] - predicted[:2]) @ last.heading)) <= cfg.hold_m:
                     chest[:2] = predicted[:2]
-            self._measured_t = t
+            self._measured_t, self._cut_offset_m = t, None
         if cut:
             est.status, est.reason = BodyStatus.PARTIAL, "the torso is cut by the edge of the image"
         push_window(self._chests, (t, *chest.tolist()), self.config.velocity_window_s)
@@ -259,11 +268,33 @@ class BodyTracker:
         """Whether the hand reaches out in front of the body (robot frame, horizontal)."""
         return last.ahead_m(hand_m) > self.config.reach_ahead_m
 
-    def _torso_cut(self, mask: np.ndarray, pts: np.ndarray, height: float) -> bool:
-        """Whether the torso band's pixels touch the left or right edge of the image."""
+    def _torso_cut(self, mask: np.ndarray, pts: np.ndarray, height: float) -> tuple[int, ...]:
+        """The image edges the torso band's pixels touch: -1 left, +1 right (none: not cut)."""
         zs = pts[..., 2]
         band = mask & (zs >= self.config.band[0] * height) & (zs <= self.config.band[1] * height)
-        return bool(band[:, 0].any() or band[:, -1].any())
+        return tuple(side for side, column in ((-1, 0), (1, -1)) if band[:, column].any())
+
+    def _cut_chest(self, torso: np.ndarray, predicted: np.ndarray, side: int) -> np.ndarray:
+        """The chest of a torso cut by one edge of the image (``side``: -1 left, +1 right), from
+        its visible band points ``torso`` (robot frame, m): at the visible surface's range from
+        the camera plus ``torso_depth_m``, and beyond the torso's inner edge (the one in view) by
+        as much as the track's prediction was when the cut began (kept within ``cut_offset_m``).
+        The inner edge moves with the person; the prediction alone drifts on with a person who
+        stops (a hesitant person at the edge of the view)."""
+        cam = np.asarray(self.mount.position_m[:2])
+        yaw = math.radians(self.mount.yaw_deg)
+        forward, right = np.array([-math.sin(yaw), math.cos(yaw)]), np.array([math.cos(yaw), math.sin(yaw)])
+        d = torso[:, :2] - cam
+        bearing = np.arctan2(d @ right, d @ forward)  # rad, positive to the camera's right
+        range_m = float(np.median(np.hypot(d[:, 0], d[:, 1]))) + self.config.torso_depth_m
+        inner = float(np.percentile(bearing, 5 if side > 0 else 95))
+        if self._cut_offset_m is None:
+            p = predicted[:2] - cam
+            lo, hi = self.config.cut_offset_m
+            self._cut_offset_m = min(max(side * (math.atan2(p @ right, p @ forward) - inner) * range_m, lo), hi)
+        b = inner + side * self._cut_offset_m / range_m
+        xy = cam + range_m * (math.cos(b) * forward + math.sin(b) * right)
+        return np.array([xy[0], xy[1], predicted[2]])
 
     def _predict(self, t: float, v: np.ndarray) -> np.ndarray | None:
         """The chest at ``t`` from the track at its velocity ``v``, if measured recently."""
@@ -292,6 +323,7 @@ class BodyTracker:
     def _lose(self, est: BodyEstimate, reason: str) -> BodyEstimate:
         est.reason = reason
         self._chests.clear()
+        self._cut_offset_m = None
         return est
 
 
