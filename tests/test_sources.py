@@ -123,6 +123,23 @@ def test_realtime_playback_is_paced(tmp_path):
     assert n == 15 and time.perf_counter() - t0 >= 14 / 30 * 0.9
 
 
+def test_a_pacer_holds_items_to_their_stamps_and_lets_late_ones_go():
+    """Recordings and reports played as a camera share one pacer: items come no sooner than
+    their stamps say (s after the first), and an item already late is not held at all."""
+    import time
+
+    from otpviz.sources.pacing import Pacer
+
+    pacer, t0 = Pacer(), time.perf_counter()
+    for stamp in (10.0, 10.05, 10.1):
+        pacer.wait(stamp)
+        assert time.perf_counter() - t0 >= stamp - 10.0 - 1e-3
+    time.sleep(0.2)  # a slow consumer: the next stamp is long past
+    before = time.perf_counter()
+    pacer.wait(10.15)
+    assert time.perf_counter() - before < 0.05
+
+
 @pytest.mark.parametrize(
     "content, message",
     [(b"", "empty file"), (b"this is not sqlite" * 10, "cannot be read"), (None, "no such file")],

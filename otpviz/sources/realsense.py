@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from otpviz.geometry import Intrinsics
+from otpviz.sources.pacing import Pacer
 from otpviz.types import Frame
 
 log = logging.getLogger(__name__)
@@ -178,11 +179,11 @@ class RecordingSource:
     def __iter__(self) -> Iterator[Frame]:
         if self._playback is None:
             raise SourceError(f"{self.path}: use the source in a with-block")
-        pairer = _FramePairer()
-        start_wall = first_ts = None
+        pairer, pacer = _FramePairer(), Pacer() if self.realtime else None
         for item in self._items():
             for d in pairer.push(item):
-                start_wall, first_ts = self._pace(d, start_wall, first_ts)
+                if pacer is not None:
+                    pacer.wait(d["timestamp_ms"] / 1000.0)
                 yield self._frame(d)
         for d in pairer.finish():
             yield self._frame(d)
@@ -194,17 +195,6 @@ class RecordingSource:
             except queue.Empty:
                 if self._stopped.is_set() and self._queue.empty():
                     return
-
-    def _pace(self, d, start_wall, first_ts):
-        if not self.realtime:
-            return start_wall, first_ts
-        now = time.perf_counter()
-        if start_wall is None:
-            return now, d["timestamp_ms"]
-        wait = (d["timestamp_ms"] - first_ts) / 1000.0 - (now - start_wall)
-        if wait > 0:
-            time.sleep(wait)
-        return start_wall, first_ts
 
     def _frame(self, d: dict) -> Frame:
         depth = d["data"]

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from otpviz.geometry import CameraMount, Intrinsics
+from otpviz.sources.pacing import Pacer
 from otpviz.sources.realsense import SourceError
 from otpviz.types import Frame
 
@@ -188,10 +189,10 @@ class ReportSource:
         if rep is None:
             raise SourceError(f"{self.path}: use the source in a with-block")
         shape = (self.intrinsics.height, self.intrinsics.width)
-        start = time.perf_counter()
+        pacer = Pacer() if self.realtime else None
         for number, t, blob in zip(rep.frame_numbers.tolist(), rep.times_s.tolist(), rep.blobs):
-            if self.realtime:
-                time.sleep(max(0.0, t - rep.times_s[0] - (time.perf_counter() - start)))
+            if pacer is not None:
+                pacer.wait(t)
             depth = cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_UNCHANGED)
             if depth is None or depth.dtype != np.uint16 or depth.shape != shape:
                 raise SourceError(f"{self.path}: depth of frame {number} is not a {shape[1]}x{shape[0]} 16-bit PNG")
