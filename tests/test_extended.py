@@ -320,3 +320,16 @@ def test_a_reach_whose_hand_is_lost_after_its_speed_peak_ends_at_its_end_time(cf
         started = held and held[-1].t0 is not None and held[-1].ts is not None
         held.append(before_peak.coast(float(t), m.chest[k]) if started else before_peak.update(float(t), m.hand[k], m.chest[k]))
     assert held[-1].phase is not Phase.ENDED
+
+
+@BOTH
+def test_a_chest_lost_far_out_is_kept_within_arm_s_reach_of_the_hand(cfg):
+    """The body lost 2.6 m out (the torso leaves the view at its side) while the hand, seen, comes
+    in: the chest held is kept within ARM_REACH_M of the hand, so the prediction starts (late: the
+    chest trails the hand by all of that reach) and ends within 10 cm of where the hand stops.
+    Held where it was last seen, it never came within start_distance_m."""
+    m = walking_take()
+    pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
+    steps = [pred.update(float(t), m.hand[k], m.chest[k] if t < 0.3 else None) for k, t in enumerate(m.t)]
+    assert any(s.phase is not Phase.IDLE for s in steps)
+    assert np.linalg.norm(final(steps) - m.reference_otp) < 0.10

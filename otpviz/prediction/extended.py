@@ -128,6 +128,11 @@ def walking_features(robot: np.ndarray, chest: np.ndarray, v_chest: np.ndarray, 
     return np.array([1.0, c[0], c[1], c[2], v_chest[0], v_chest[1], h[0], h[1], h[2], e, e * e, e * h[0], e * h[1], e * h[2]])
 
 
+#: a hand is never farther than this from its chest, horizontally (m): dev and dev-variation
+#: files, 99.9th percentile 0.65-0.69 m, at most 0.75 m (a keypoint snap)
+ARM_REACH_M = 0.75
+
+
 class _Track:
     """Recent samples of one point over ``window_s`` (at least ``min_samples`` of them), without
     the ones that jump faster than ``max_speed``."""
@@ -199,7 +204,7 @@ class ExtendedPredictor:
         if self.phase is Phase.ENDED:
             self.last = held_step(self.last, t)
             return self.last
-        c, v_c, rel, v_rel = self._observe(t, hand, self._chest(body_position))
+        c, v_c, rel, v_rel = self._observe(t, hand, self._chest(body_position, hand))
         speed_rel = float(np.linalg.norm(v_rel))
         walking = self._approach(c, self.recent_body.velocity()) >= self.config.min_approach_mps
         events: list[Event] = []
@@ -257,15 +262,26 @@ class ExtendedPredictor:
 
     # -- steps -------------------------------------------------------------------------------
 
-    def _chest(self, body_position) -> np.ndarray | None:
+    def _chest(self, body_position, hand: np.ndarray | None = None) -> np.ndarray | None:
         """The chest this step: the body track's; while that is lost, None (the tracks keep the
-        last one and its velocity); before the body track has given one, the annotated initial
-        position."""
+        last one and its velocity) unless the last one is out of reach of ``hand``, the hand seen
+        now: then the nearest point within ``ARM_REACH_M`` of it, horizontally (a person whose
+        torso left the view reaches in; the chest they were last seen at is stale). Before the
+        body track has given one, the annotated initial position."""
         chest = body_point(body_position)
         if chest is not None:
             self.chest_seen = True
             return chest
-        return None if self.chest_seen else self.human
+        if not self.chest_seen:
+            return self.human
+        held = self.body.last
+        if hand is None or held is None:
+            return None
+        off = held[:2] - hand[:2]
+        d = float(np.linalg.norm(off))
+        if d <= ARM_REACH_M:
+            return None
+        return np.array([*(hand[:2] + off * (ARM_REACH_M / d)), held[2]])
 
     def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray | None):
         """Feed the tracks; (chest, its horizontal velocity, relative hand, its velocity)."""
