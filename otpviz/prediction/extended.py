@@ -231,14 +231,16 @@ class ExtendedPredictor:
 
     def coast(self, t: float, body_position=None) -> PredictionStep:
         """The step in force at ``t`` (s), a frame where the hand is not seen: the last one held,
-        without its events (the walking end looks at the hand). The chest, if tracked, still
-        feeds its tracks: a person whose hand is out of sight walks on, and the next step must
-        know where they are (dev-variation renders: a hand hidden while the person came within
-        ``start_distance_m`` left the prediction idle on an old chest). A standing person's reach past its
-        speed peak still ends at t_f, at its last dynamic estimate, if the hand was last seen near
-        the robot: a hand lost in the final approach has mostly gone out of view beside the robot,
-        where it hands over (dev-variation renders, seed 0: 3 of the 9 predictions that never
-        ended). Farther out the reach is held, not abandoned: nothing says it stopped short."""
+        without its events (the walking end looks at the hand).
+
+        The chest, if tracked, still feeds its tracks: a person whose hand is out of sight walks
+        on, and the next step must know where they are (dev-variation renders: a hand hidden while
+        the person came within ``start_distance_m`` left the prediction idle on an old chest).
+
+        A standing person's reach past its speed peak still ends at t_f, at its last dynamic
+        estimate, if the hand was last seen near the robot: a hand lost in the final approach has
+        mostly gone out of view beside the robot, where it hands over. Farther out the reach is
+        held, not abandoned: nothing says it stopped short."""
         chest = self._chest(body_position)
         if chest is not None and self.phase is not Phase.ENDED:
             self.body.add(t, chest)

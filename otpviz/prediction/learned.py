@@ -25,7 +25,6 @@ import numpy as np
 
 from otpviz.kinematics import least_squares_velocity, limit_speed
 from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
-from otpviz.prediction.otp import body_point
 from otpviz.types import Event, Phase, PredictionStep
 
 #: the shipped weights (otpviz fit writes them)
@@ -379,7 +378,7 @@ class LearnedPredictor(ExtendedPredictor):
         extended's does. Dev renders, seed 0: 8 % of the predictions never ended with the count
         for walkers alone, 6 % with it for both."""
         if self.phase is not Phase.ENDED:
-            self.features.add(t, None, body_point(body_position))
+            self.features.add(t, None, self._chest(body_position))
         step = super().coast(t, body_position)
         if self._ttt is None or self.phase is Phase.ENDED or self.t0 is not None:
             return step

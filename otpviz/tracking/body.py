@@ -72,8 +72,8 @@ class BodyConfig:
     heading_speed_mps: float = 0.6  # from this walking speed on, the heading leans on the walking direction
     max_predict_s: float = 1.0  # a cut torso is predicted at most this long
     #: a torso cut by one edge of the image has its chest this far beyond the inner edge of what
-    #: is in view (m, across the camera's view). Dev and dev-variation renders, seed 0, 10th-90th
-    #: percentile 0.13-0.44 m; kept there, the cut chest's error p90 31 -> 16 cm
+    #: is in view (m, across the camera's view): dev and dev-variation renders, seed 0, 10th-90th
+    #: percentile 0.13-0.44 m. The offset a cut starts with is kept within it, then held
     cut_offset_m: tuple[float, float] = (0.13, 0.45)
 
     def __post_init__(self) -> None:
