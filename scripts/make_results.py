@@ -67,10 +67,10 @@ def key_row(what: str, command: str, s: dict) -> str:
             f"{pct(lead['0.5']['in_15cm'])} | `{command}` |")
 
 
-def spread(values: list) -> str:
-    values = [v for v in values if v is not None]
-    lo, hi = min(values), max(values)
-    return f"{100 * lo:.0f}" if round(100 * lo) == round(100 * hi) else f"{100 * lo:.0f}–{100 * hi:.0f}"
+def spread(values: list, digits: int = 0) -> str:
+    """Shares (0..1) as percent over seeds: "lo–hi", or one figure where they round alike."""
+    lo, hi = (f"{100 * v:.{digits}f}" for v in (min(v for v in values if v is not None), max(v for v in values if v is not None)))
+    return lo if lo == hi else f"{lo}–{hi}"
 
 
 def main() -> None:
@@ -160,9 +160,8 @@ def main() -> None:
                 lost = [t["lost_visible_frames"] / t["visible_frames"] for t in tr]
                 hidden = [t["hidden_tracked_frames"] / max(t["hidden_frames"], 1) for t in tr]
                 keys.append(f"| hand tracker on {folder.name} renders ({seeds}): last second's error p95 "
-                            f"{100 * min(p95):.1f}–{100 * max(p95):.1f} cm, hand in view lost in {100 * min(lost):.1f}–"
-                            f"{100 * max(lost):.1f} % of frames, hidden hand reported tracked in {100 * min(hidden):.0f}–"
-                            f"{100 * max(hidden):.0f} % | | | | | the same |")
+                            f"{spread(p95, 1)} cm, hand in view lost in {spread(lost, 1)} % of frames, "
+                            f"hidden hand reported tracked in {spread(hidden)} % | | | | | the same |")
         if not args.no_bench:
             write_bench(dev, tmp)
     RESULTS.write_text("\n".join(page).rstrip() + "\n")
