@@ -303,15 +303,17 @@ def test_a_reach_whose_hand_is_lost_after_its_speed_peak_ends_at_its_end_time(cf
     pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
     steps, lost_from = [], None
     for k, t in enumerate(m.t):
-        if lost_from is None:
+        if lost_from is None or t < lost_from:
             steps.append(pred.update(float(t), m.hand[k], m.chest[k]))
-            if Event.PEAK in steps[-1].events:
-                lost_from, tf, dynamic = float(t) + 0.05, steps[-1].tf, steps[-1].dynamic
+            seen = steps[-1]  # the last step with the hand
+            if lost_from is None and Event.PEAK in seen.events:
+                lost_from = float(t) + 0.05
         else:
-            steps.append(pred.update(float(t), m.hand[k], m.chest[k]) if t < lost_from else pred.coast(float(t), m.chest[k]))
+            steps.append(pred.coast(float(t), m.chest[k]))
     assert lost_from is not None and steps[-1].phase is Phase.ENDED
     end = next(s for s in steps if s.phase is Phase.ENDED)
-    assert Event.END_TIME in end.events and abs(end.t - tf) <= 1 / 30 + 1e-9
+    assert Event.END_TIME in end.events and abs(end.t - seen.tf) <= 1 / 30 + 1e-9
+    assert np.array_equal(end.integrated, seen.dynamic)
     assert np.linalg.norm(end.integrated - m.reference_otp) < 0.05
 
     before_peak = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
