@@ -241,10 +241,8 @@ class ExtendedPredictor:
         estimate, if the hand was last seen near the robot: a hand lost in the final approach has
         mostly gone out of view beside the robot, where it hands over. Farther out the reach is
         held, not abandoned: nothing says it stopped short."""
-        chest = self._chest(body_position)
-        if chest is not None and self.phase is not Phase.ENDED:
-            self.body.add(t, chest)
-            self.recent_body.add(t, chest)
+        if self.phase is not Phase.ENDED:
+            self._add_chest(t, self._chest(body_position))
         step = held_step(self.last, t)
         if (self.phase is Phase.ENDED or self.t0 is None or not self.peak_done or t < self.tf
                 or self.last.dynamic is None or not self._near_robot(self.hand.last)):
@@ -285,12 +283,16 @@ class ExtendedPredictor:
             return None
         return np.array([*(hand[:2] + off * (ARM_REACH_M / d)), held[2]])
 
-    def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray | None):
-        """Feed the tracks; (chest, its horizontal velocity, relative hand, its velocity)."""
-        self.hand.add(t, hand)
+    def _add_chest(self, t: float, chest: np.ndarray | None) -> None:
+        """Feed the chest tracks (None: lost, they keep the last): on every frame, the hand seen or not."""
         if chest is not None:
             self.body.add(t, chest)
             self.recent_body.add(t, chest)
+
+    def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray | None):
+        """Feed the tracks; (chest, its horizontal velocity, relative hand, its velocity)."""
+        self.hand.add(t, hand)
+        self._add_chest(t, chest)
         c = self.body.last
         v_c = self.body.velocity()
         v_c[2] = 0.0

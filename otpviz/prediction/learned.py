@@ -331,9 +331,13 @@ class LearnedPredictor(ExtendedPredictor):
         self._prior: tuple[float, np.ndarray] | None = None  # (t, the walking prior then)
 
     def _observe(self, t: float, hand: np.ndarray, chest: np.ndarray | None):
-        self.features.add(t, hand, chest)
+        self.features.add(t, hand, None)  # the chest: by _add_chest
         self._ensemble_std = self._ttt = None
         return super()._observe(t, hand, chest)
+
+    def _add_chest(self, t: float, chest: np.ndarray | None) -> None:
+        self.features.add(t, None, chest)
+        super()._add_chest(t, chest)
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         """The learnt prior (robot frame, m), for a walker and for a standing person before a reach."""
@@ -377,8 +381,6 @@ class LearnedPredictor(ExtendedPredictor):
         chest of a person leaving the view stops moving); a standing person's reach ends as
         extended's does. Dev renders, seed 0: 8 % of the predictions never ended with the count
         for walkers alone, 6 % with it for both."""
-        if self.phase is not Phase.ENDED:
-            self.features.add(t, None, self._chest(body_position))
         step = super().coast(t, body_position)
         if self._ttt is None or self.phase is Phase.ENDED or self.t0 is not None:
             return step
