@@ -69,7 +69,8 @@ def key_row(what: str, command: str, s: dict) -> str:
 
 def spread(values: list, digits: int = 0) -> str:
     """Shares (0..1) as percent over seeds: "lo–hi", or one figure where they round alike."""
-    lo, hi = (f"{100 * v:.{digits}f}" for v in (min(v for v in values if v is not None), max(v for v in values if v is not None)))
+    present = [v for v in values if v is not None]
+    lo, hi = (f"{100 * v:.{digits}f}" for v in (min(present), max(present)))
     return lo if lo == hi else f"{lo}–{hi}"
 
 
