@@ -457,7 +457,11 @@ def fit_cmd(
         "many); fewer for a quick run.")] = 150,
     seed: Annotated[int, typer.Option(metavar="S", help="Random seed, 0..2^32-1: networks, noisy copies and folds.")] = 0,
     hold_out: Annotated[int, typer.Option(
-        "--hold-out", metavar="N", help="Never train on the last N motions given; score the final models on them.")] = 0,
+        "--hold-out", metavar="N", help="Never train on the last N motions of DATA; score the final models on them.")] = 0,
+    hesitant: Annotated[Optional[list[Path]], typer.Option(
+        "--hesitant", metavar="PATH", help="Motions (a folder or CSVs, repeatable) of people who hesitate: pause, step "
+        "back, come again. A second set of OTP models is trained on them and DATA together and used once an approach "
+        "has hesitated; they are cross-validated with DATA and reported apart.")] = None,
     workers: WorkersOpt = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing weights file.")] = False,
 ) -> None:
@@ -471,14 +475,16 @@ def fit_cmd(
         raise UserError(f"--epochs must be in 1..10000, got {epochs}")
     check_seed(seed)
     check_workers(workers)
-    check_outputs([out], data, force)
+    hesitant = hesitant or []
+    check_outputs([out], [*data, *hesitant], force)
     settings = FitSettings(epochs=epochs, seed=seed, renders=renders, hold_out=hold_out)
-    found = split(data, hold_out, settings.folds)
+    found = split(data, hold_out, settings.folds, hesitant)
     check_outputs([out], found.inputs(), force)
     if renders:
         check_renderable(found)
     left = f", {len(found.left_out)} left out ({_reasons(found.left_out)})" if found.left_out else ""
-    typer.echo(f"training on {plural(len(found.train), 'motion')}, {len(found.held_out)} held out{left}", err=True)
+    of_which = f" ({len(found.hesitant)} hesitant)" if found.hesitant else ""
+    typer.echo(f"training on {plural(len(found.train), 'motion')}{of_which}, {len(found.held_out)} held out{left}", err=True)
     progress = lambda label, total: typer.progressbar(length=total, label=label, file=sys.stderr)  # noqa: E731
     nets, spread, prov = fit(found, settings, workers, progress)
     partial = out.with_name(f".{out.stem}.partial.npz")  # written whole, then renamed: no half file on a failure

@@ -29,7 +29,7 @@ class Phase(str, Enum):
 
 
 class Event(str, Enum):
-    """Things a predictor reports once per reach, at the step where they happen."""
+    """Things a predictor reports at the step where they happen (the reach's once per reach)."""
 
     INTENT = "intent"  # handover intent detected, t_0 set
     DYNAMIC_USABLE = "t_s"  # dynamic OTP entered the interaction space (or t_0 without Feature 1)
@@ -37,6 +37,8 @@ class Event(str, Enum):
     END_TIME = "end:t_f"  # t_c reached t_f
     END_AWAY = "end:away"  # the hand moves away from the robot
     ABANDONED = "abandoned"  # a reach came to its end far from the robot: not the transfer, back to waiting for one
+    HESITATED = "hesitated"  # the approach stalled or stepped back (or never began): learned's hesitant models
+    HESITATION_OVER = "hesitation over"  # no stall or step back for a while: learned's walk-by models again
 
 
 @dataclass(frozen=True)

@@ -1,17 +1,19 @@
-"""``learned`` end to end on renders of dev motions, each scored by models that never saw it.
+"""``learned`` end to end on renders of dev and dev-variation motions, each scored by models that
+never saw it.
 
-    .venv/bin/python scripts/eval_renders_cv.py RENDERS_DIR [RENDERS_DIR ...] [--dataset DIR]
+    .venv/bin/python scripts/eval_renders_cv.py RENDERS_DIR [RENDERS_DIR ...] [--dataset DIR] [--hesitant DIR]
 
-The shipped models trained on the files of dev 0-249, so ``otpviz eval`` on renders of those
-motions (``otpviz synth --motion ..._skeleton.npz``) scores them on motions whose clean version
-they fitted. Here each render of 0-249 goes through the cross-validation fold of ``otpviz fit``
-that left its motion out (that fold's networks, trees, linear prior and the spread fitted across
-the folds), and each render of 250-299 through the shipped weights. Prints the key figures (in %)
-for 0-249, 250-299 and all, per directory.
+The shipped models trained on the files of dev 0-249 and dev-variation, so ``otpviz eval`` on
+renders of those motions (``otpviz synth --suite dynamic --dataset ...``) scores them on motions
+whose clean version they fitted. Here each render of a trained-on motion goes through the
+cross-validation fold of ``otpviz fit`` that left its motion out (that fold's networks, trees,
+linear priors and the spread fitted across the folds), and each render of dev 250-299 through the
+shipped weights. Prints the key figures (in %) for the trained-on, the held-out and all, per
+directory.
 
-Trains the folds first, as ``otpviz fit DEV --hold-out 50`` does, on the files and on renders of
-its render seeds (about 15 minutes), then tracks every recording (about 90 s for 291 renders at
-424x240). A fold's models saw renders of the other folds' motions only, so renders of any seed
+Trains the folds first, as ``otpviz fit DEV --hesitant DEV-VARIATION --hold-out 50`` does, on the
+files and on renders of its render seeds (about 30 minutes), then tracks every recording (about
+90 s for 291 renders at 424x240). A fold's models saw renders of the other folds' motions only, so renders of any seed
 are fair to score.
 """
 
@@ -26,6 +28,7 @@ from otpviz.prediction.learned import LearnedConfig
 from otpviz.training.fit import FitSettings, cross_validation, headline, split, tracked_renders
 
 DEV = Path(__file__).resolve().parents[2] / "shared/datasets/dynamic-handover/dev"
+HESITANT = DEV.with_name("dev-variation")
 SHIPPED = FitSettings(hold_out=50)  # how the shipped weights were fitted (docs/results.md)
 
 
@@ -49,10 +52,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("renders", nargs="+", type=Path, help="directories of otpviz synth renders of dev motions")
     ap.add_argument("--dataset", type=Path, default=DEV, help="the dev folder the models train on")
+    ap.add_argument("--hesitant", type=Path, nargs="*", default=[HESITANT],
+                    help="the hesitant motions the second set of models trains on too (none: no second set)")
     args = ap.parse_args()
     render_sets = [(d, find_recordings([d])) for d in args.renders]  # a bad directory fails before the training
-    data = split([args.dataset], SHIPPED.hold_out)
-    print(f"training the {SHIPPED.folds} folds on {len(data.train)} motions", flush=True)
+    data = split([args.dataset], SHIPPED.hold_out, SHIPPED.folds, args.hesitant)
+    print(f"training the {SHIPPED.folds} folds on {len(data.train)} motions ({len(data.hesitant)} hesitant)", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         folds, _ = cross_validation(data, SHIPPED, Path(tmp), tracked_renders(data))
         for directory, recordings in render_sets:

@@ -99,44 +99,42 @@ def main() -> None:
             "Figures are % of motions inside the precision boxes (coarse box: the whole prediction; end: where it ended; "
             "0.2 s and 0.5 s before: the prediction in force then; 10 / 15 cm on every axis); see "
             "[method.md](method.md#metrics); `paper` is `fix+lin+tf`. `dev` holds walk-by handovers, `dev-variation` hesitant and re-approaching "
-            "ones. `extended`'s linear prior and `learned`'s models were fitted on dev motions 0–249: the \"fitted on\" "
-            "column counts the scored motions they saw, whose figures are optimistic.", ""]
+            "ones. `extended`'s linear prior was fitted on dev motions 0–249, `learned`'s models on those and on "
+            "dev-variation: the \"fitted on\" column counts the scored motions they saw, whose figures are optimistic "
+            "(`learned`'s cross-validated figures, below, are not).", ""]
     keys = []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         for title, name, folder in (("Motion files: dev (walk-by)", "dev", dev), ("Motion files: dev-variation (hesitant)", "variation", variation)):
             md, js = scored(tmp, name, folder, ("all",))
             page += [f"## {title}", "", md]
-            if name == "variation":
-                keys.append(key_row("`learned`, dev-variation files (never trained on)",
-                                    f"otpviz eval {shown(folder)} -c learned", js["configs"]["learned"]))
-                keys.append(key_row("`paper`, dev-variation files", f"otpviz eval {shown(folder)} -c paper", js["configs"]["fix+lin+tf"]))
-            else:
-                keys.append(key_row("`paper` (the paper's method), dev files", f"otpviz eval {shown(folder)} -c paper",
-                                    js["configs"]["fix+lin+tf"]))
+            label = "`paper`, dev-variation files" if name == "variation" else "`paper` (the paper's method), dev files"
+            keys.append(key_row(label, f"otpviz eval {shown(folder)} -c paper", js["configs"]["fix+lin+tf"]))
         prov = provenance()
+        fit = f"otpviz fit {shown(dev)} --hesitant {shown(variation)} --hold-out 50"
         page += ["## `learned`'s cross-validation", "",
-                 f"From the shipped weights' provenance, written by "
-                 f"`otpviz fit {shown(dev)} --hold-out 50 -o otpviz/prediction/learned_weights.npz --force` "
+                 f"From the shipped weights' provenance, written by `{fit} -o otpviz/prediction/learned_weights.npz --force` "
                  f"({prov['data']}; {prov['split']}). In %:", "",
                  "| motions | coarse box | end 10 / 15 cm | 0.2 s before | 0.5 s before | converged into 15 cm (median % of the movement) | 90 % region holds the OTP |",
                  "|---|---|---|---|---|---|---|"]
-        for label, h in (("trained-on, 5-fold cross-validated", prov["cv"]), ("held out", prov["held_out"])):
+        by_folder = prov["cv_by_folder"] or {dev.name: prov["cv"]}
+        rows = [*((f"{f}, 5-fold cross-validated", h) for f, h in by_folder.items()), ("dev, held out", prov["held_out"])]
+        for label, h in rows:
             page.append(f"| {label} | {h['coarse_box_all']} | {h['end_10/15cm'][0]} / {h['end_10/15cm'][1]} | "
                         f"{h['lead_0.2s_10/15cm'][0]} / {h['lead_0.2s_10/15cm'][1]} | {h['lead_0.5s_10/15cm'][0]} / "
                         f"{h['lead_0.5s_10/15cm'][1]} | {h['convergence_15cm_median']} | {h['spread_coverage_90']} |")
-        cv = prov["cv"]
-        keys.insert(0, f"| `learned`, dev files, 5-fold cross-validated | {cv['coarse_box_all']:.0f} | {cv['end_10/15cm'][0]:.0f} / "
-                       f"{cv['end_10/15cm'][1]:.0f} | {cv['lead_0.2s_10/15cm'][0]:.0f} / {cv['lead_0.2s_10/15cm'][1]:.0f} | "
-                       f"{cv['lead_0.5s_10/15cm'][0]:.0f} / {cv['lead_0.5s_10/15cm'][1]:.0f} | "
-                       f"`otpviz fit {shown(dev)} --hold-out 50 -o W.npz` |")
+        for k, (folder, cv) in enumerate(by_folder.items()):
+            keys.insert(2 * k, f"| `learned`, {folder} files, 5-fold cross-validated | {cv['coarse_box_all']:.0f} | "
+                               f"{cv['end_10/15cm'][0]:.0f} / {cv['end_10/15cm'][1]:.0f} | {cv['lead_0.2s_10/15cm'][0]:.0f} / "
+                               f"{cv['lead_0.2s_10/15cm'][1]:.0f} | {cv['lead_0.5s_10/15cm'][0]:.0f} / "
+                               f"{cv['lead_0.5s_10/15cm'][1]:.0f} | `{fit} -o W.npz` |")
         page.append("")
         if not args.no_renders:
             page += ["## End to end on renders", "",
                      "Each motion's skeleton rendered as a D435 sees it (`otpviz synth --suite dynamic`, 424×240 at 30 fps) "
-                     "and run through the whole chain. `learned` trained on dev 0–249 and on renders of them with noise "
-                     "seed 2, so its dev figures here are optimistic (`scripts/eval_renders_cv.py` scores each render "
-                     "with models that never saw its motion).", ""]
+                     "and run through the whole chain. `learned` trained on dev 0–249, on dev-variation and on renders "
+                     "of them with noise seed 2, so its figures here are optimistic (`scripts/eval_renders_cv.py` scores "
+                     "each render with models that never saw its motion).", ""]
             runs: dict[str, list[dict]] = {"dev": [], "variation": []}
             for seed in args.seeds:
                 for name, folder in (("dev", dev), ("variation", variation)):
@@ -149,7 +147,7 @@ def main() -> None:
             seeds = f"seed{'s' * (len(args.seeds) > 1)} {', '.join(map(str, args.seeds))}"
             for name, folder in (("dev", dev), ("variation", variation)):
                 s = [js["configs"]["learned"] for js in runs[name]]
-                fitted = "; its models trained on most of these motions" if name == "dev" else ""
+                fitted = "; its models trained on most of these motions" if name == "dev" else "; its models trained on these motions"
                 keys.append(f"| `learned` end to end, {folder.name} renders ({seeds}{fitted}) | {spread([x['coarse_box']['all'] for x in s])} | "
                             f"{spread([x['end_10cm'] for x in s])} / {spread([x['end_15cm'] for x in s])} | "
                             f"{spread([x['lead']['0.2']['in_10cm'] for x in s])} / {spread([x['lead']['0.2']['in_15cm'] for x in s])} | "

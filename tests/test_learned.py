@@ -14,8 +14,8 @@ from hypothesis.extra.numpy import arrays
 from otpviz.types import Event, Phase
 from otpviz.prediction.configs import CONFIGS, UnknownConfigError, make_predictor, resolve_configs
 from otpviz.prediction.learned import (
-    WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, ReachFeatures, Trees, load_mlp, load_spread, load_time_to_transfer,
-    mean_and_std, provenance,
+    WALKING, FEATURE_LAGS_S, FEATURE_NAMES, LEARNED_WEIGHTS, Hesitation, OtpModels, ReachFeatures, Trees, load_mlp, load_spread,
+    load_time_to_transfer, load_weights, mean_and_std, provenance,
 )
 
 
@@ -330,9 +330,10 @@ def test_the_walking_prior_averages_the_networks_and_the_trees(tmp_path):
 
 
 def test_a_standing_person_before_a_reach_gets_the_learnt_prior(tmp_path):
-    """A hesitant person who stops 1.6 m out: before any reach, learned's prediction is its learnt
-    prior (here, with networks that predict the hand itself, the hand), where extended's is the
-    paper's half-way point between robot and chest."""
+    """A hesitant person who walks in and stops 1.6 m out: before any reach, learned's prediction
+    is its learnt prior (here, with networks that predict the hand itself, the hand), where
+    extended's is the paper's half-way point between robot and chest. A person standing there
+    since first seen (the paper's setting) gets the half-way point from both."""
     mlp = load_mlp(LEARNED_WEIGHTS)
     zero = type(mlp)(mlp.mean, mlp.scale, tuple(mlp.layers[:-1]) + ((mlp.layers[-1][0] * 0.0, mlp.layers[-1][1] * 0.0),))
     path = tmp_path / "hand.npz"
@@ -340,12 +341,14 @@ def test_a_standing_person_before_a_reach_gets_the_learnt_prior(tmp_path):
     robot, chest = np.array([0.0, 0.0, 1.1]), np.array([0.3, 1.6, 1.3])
     hand = chest + [0.2, 0.0, -0.35]
     for name in (f"learned:weights_file={path},mlp_share=1", "extended"):
-        pred = make_predictor(resolve_configs([name])[0], robot, chest)
-        for t in np.arange(0.0, 1.0, 1 / 30):
-            step = pred.update(float(t), hand, chest)
-        assert step.phase is Phase.FIXATION  # (a walker's prior would be extended's linear one)
-        expected = hand if name != "extended" else 0.5 * (robot + chest)
-        np.testing.assert_allclose(step.integrated, expected, atol=1e-9)
+        for came_in in (True, False):
+            pred = make_predictor(resolve_configs([name])[0], robot, chest + [0.0, 1.0 * came_in, 0.0])
+            for t in np.arange(0.0, 2.5, 1 / 30):
+                here = chest + [0.0, max(1.0 - t, 0.0) * came_in, 0.0]  # in at 1 m/s, then 1.5 s still
+                step = pred.update(float(t), here + (hand - chest), here)
+            assert step.phase is Phase.FIXATION  # (a walker's prior would be extended's linear one)
+            expected = hand if name != "extended" and came_in else 0.5 * (robot + chest)
+            np.testing.assert_allclose(step.integrated, expected, atol=1e-9)
 
 
 def test_bad_trees_are_a_one_line_error_naming_the_file(tmp_path):
@@ -357,6 +360,23 @@ def test_bad_trees_are_a_one_line_error_naming_the_file(tmp_path):
         path = tmp_path / f"{name}.npz"
         mlp.save(path, {}, None, None, bad)
         with pytest.raises(UnknownConfigError, match="bad trees") as exc:
+            resolve_configs([f"learned:weights_file={path}"])
+        assert str(path) in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_bad_hesitant_models_are_a_one_line_error_naming_the_file(tmp_path):
+    w = load_weights(LEARNED_WEIGHTS)
+    good = _shifted(w, np.zeros(3))
+    short = type(w.mlp)(w.mlp.mean[:5], w.mlp.scale[:5], w.mlp.layers)
+    for name, bad, says in (("prior", OtpModels(good.mlp, good.trees, good.walking_weights[:5]), "bad hesitant linear prior"),
+                            ("nan", OtpModels(good.mlp, good.trees, good.walking_weights * np.nan), "bad hesitant linear prior"),
+                            ("trees", OtpModels(good.mlp, Trees(good.trees.baseline, good.trees.feature + 100,
+                                                                good.trees.threshold, good.trees.leaf), good.walking_weights),
+                             "bad trees"),
+                            ("net", OtpModels(short, good.trees, good.walking_weights), r"a network on \(5,\) features")):
+        path = tmp_path / f"{name}.npz"
+        w.mlp.save(path, {}, w.spread, w.time_to_transfer, w.trees, bad)
+        with pytest.raises(UnknownConfigError, match=says) as exc:
             resolve_configs([f"learned:weights_file={path}"])
         assert str(path) in str(exc.value) and "\n" not in str(exc.value)
 
@@ -397,3 +417,93 @@ def test_the_predicted_spread_is_calibrated_on_held_out_dev_motions(dev_set):
         tr = score.trace
         has = np.isfinite(tr.integrated).all(axis=1)
         assert (np.isfinite(tr.spread[has]).all() and (tr.spread[has] > 0).all()) and np.isnan(tr.spread[~has]).all()
+
+
+def _gate_along(distance_at, until_s: float) -> tuple[dict[float, bool], bool]:
+    """Hesitation fed a chest at ``distance_at(t)`` m from the robot at 30 fps: (t -> hesitated,
+    approached at the end)."""
+    gate, out = Hesitation(), {}
+    for k in range(round(until_s * 30) + 1):
+        t = k / 30
+        gate.add(t, distance_at(t))
+        out[round(t, 4)] = gate.hesitated(t)
+    return out, gate.approached
+
+
+def test_hesitation_is_a_stall_or_a_step_back_within_the_last_seconds():
+    """Closed form, the gate's distance sampled every 0.1 s: a chest that comes 0.3 m nearer in
+    less than 1.5 s (0.25 m/s: in 1.2 s) never stalls; at 0.15 m/s (0.3 m in 2 s) and standing
+    still it has stalled once 1.5 s have passed; walking in at 1 m/s and stopping at t = 1 s, 1.5 s
+    after it was last 0.3 m farther out (t = 0.7 s). A step back counts once it is more than 0.1 m
+    back from the nearest, and the hesitation holds for 4 s after the last of it. Only a chest
+    that has come 0.3 m nearer has approached."""
+    g, approached = _gate_along(lambda t: 5.0 - 0.25 * t, 10.0)
+    assert not any(g.values()) and approached
+    for speed in (0.15, 0.0):
+        g, approached = _gate_along(lambda t: 3.0 - speed * t, 6.0)
+        assert not any(v for t, v in g.items() if t <= 1.5) and all(v for t, v in g.items() if t >= 1.6)
+        assert approached is (speed > 0)
+    g, _ = _gate_along(lambda t: 4.0 - min(t, 1.0), 6.0)
+    assert not any(v for t, v in g.items() if t < 2.15) and all(v for t, v in g.items() if t >= 2.3)
+    # in at 1 m/s to 2 m (t = 2), back at 0.5 m/s for 0.4 s (0.2 m), in again at 1 m/s
+    step_back = lambda t: 4.0 - t if t <= 2.0 else 2.0 + 0.5 * (t - 2.0) if t <= 2.4 else 2.2 - (t - 2.4)  # noqa: E731
+    g, _ = _gate_along(step_back, 9.0)
+    assert not any(v for t, v in g.items() if t < 2.2)
+    assert all(v for t, v in g.items() if 2.3 <= t <= 6.4)  # > 0.1 m back from t = 2.2 s to 2.5 s; then 4 s
+    assert not any(v for t, v in g.items() if t >= 6.6)
+
+
+def _shifted(w, d: np.ndarray) -> OtpModels:
+    """The walk-by models of ``w`` with every prediction moved by ``d`` (m): the networks' output
+    biases, the trees' baseline and the linear prior's constant row."""
+    mlp = w.mlp
+    last_w, last_b = mlp.layers[-1]
+    prior = np.array(CONFIGS["learned"].walking_weights, float)
+    prior[0] += d
+    return OtpModels(type(mlp)(mlp.mean, mlp.scale, (*mlp.layers[:-1], (last_w, last_b + d))),
+                     Trees(w.trees.baseline + d, w.trees.feature, w.trees.threshold, w.trees.leaf), prior)
+
+
+def test_once_the_approach_hesitates_the_prior_is_the_hesitant_models(tmp_path):
+    """Weights whose hesitant models are the walk-by ones moved by d. A person walks in from 4 m
+    at 1 m/s, stands 3 m out from t = 1 s to 4 s, then walks in at 0.3 m/s. They have stalled
+    (the gate samples every 0.1 s) until they have come 0.3 m nearer than where they stood (t = 5
+    s), and count as hesitant for 4 s after (to about 9 s: the last stalled sample + 4 s). So the
+    prediction starts (within 2 m, at 7.4 s) with the walk-by prior + d (the networks', the trees'
+    and the linear prior's shares all moved by d), and the walk-by prior comes back then. Each
+    switch is an event of the step where it is seen. The weights file round-trips them."""
+    w = load_weights(LEARNED_WEIGHTS)
+    d = np.array([0.03, -0.02, 0.01])
+    hesitant = _shifted(w, d)
+    paths = {}
+    for name, models in (("walk-by", None), ("gated", hesitant)):
+        paths[name] = tmp_path / f"{name}.npz"
+        w.mlp.save(paths[name], {}, w.spread, w.time_to_transfer, w.trees, models)
+    back = load_weights(paths["gated"]).hesitant
+    np.testing.assert_array_equal(back.walking_weights, hesitant.walking_weights)
+    np.testing.assert_array_equal(back.mlp.layers[-1][1], hesitant.mlp.layers[-1][1])
+    np.testing.assert_array_equal(back.trees.baseline, hesitant.trees.baseline)
+    assert load_weights(paths["walk-by"]).hesitant is None
+    robot = np.array([0.0, 0.0, 1.1])
+    steps = {}
+    for name, path in paths.items():
+        pred = make_predictor(resolve_configs([f"learned:weights_file={path},max_prior_speed_mps=1000"])[0],
+                              robot, np.array([0.2, 4.0, 1.3]))
+        steps[name] = []
+        for k in range(round(9.5 * 30)):
+            t = k / 30
+            chest = np.array([0.2, 4.0 - min(t, 1.0) - 0.3 * max(t - 4.0, 0.0), 1.3])
+            steps[name].append(pred.update(t, chest + [0.15, -0.25, -0.3], chest))
+    on = []
+    for a, b in zip(steps["walk-by"], steps["gated"]):
+        assert a.phase is b.phase and a.phase is not Phase.ENDED
+        if a.static is not None:
+            diff = b.static - a.static
+            assert np.allclose(diff, 0.0, atol=1e-9) or np.allclose(diff, d, atol=1e-9), (a.t, diff)
+            on.append(bool(np.allclose(diff, d, atol=1e-9)))
+    started = next(s.t for s in steps["gated"] if s.phase is not Phase.IDLE)
+    over = started + on.index(False) / 30
+    assert 7.3 <= started <= 7.5 and on[0] and 8.75 <= over <= 9.1 and not any(on[on.index(False):])
+    events = [(round(s.t, 6), e) for s in steps["gated"] for e in s.events if e in (Event.HESITATED, Event.HESITATION_OVER)]
+    assert events == [(round(started, 6), Event.HESITATED), (round(over, 6), Event.HESITATION_OVER)]
+    assert not any(e in (Event.HESITATED, Event.HESITATION_OVER) for s in steps["walk-by"] for e in s.events)

@@ -177,6 +177,8 @@ def test_fit_refuses_bad_input_in_one_line_and_writes_nothing(tmp_path, otpviz, 
         (["fit", good, "--no-renders", "--epochs", "0", "-o", out], ["--epochs", "1..10000"]),
         (["fit", good, "--no-renders", "--hold-out", "12", "-o", out], ["--hold-out 12", "0..11"]),
         (["fit", good, "--no-renders", "-o", skeleton, "--force"], ["is an input"]),
+        (["fit", good, "--no-renders", "--hesitant", tmp_path / "nowhere", "-o", out], ["nowhere", "no such file"]),
+        (["fit", invalid, "--no-renders", "--hesitant", good, "-o", out], ["static_0: two motions of this name"]),
     ]
     for args, fragments in cases:
         one_line_error(otpviz(*args), *fragments)
@@ -208,3 +210,39 @@ def test_fit_holds_out_the_last_motions_and_eval_counts_what_it_trained_on(tmp_p
     proc = otpviz("eval", data, "-c", f"learned:weights_file={out}", "--json", js)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(js.read_text())["trained_on"] == {f"learned:weights_file={out}": 10}
+
+
+@pytest.mark.slow
+def test_fit_trains_hesitant_models_on_both_and_holds_out_walk_by_motions_only(tmp_path, otpviz):
+    """12 walk-by and 10 hesitant motions, 2 held out: the held-out ones are DATA's last two, the
+    hesitant ones are all trained on, and the weights carry a second set of models whose linear
+    prior is the least-squares fit on all 20 trained-on motions; the figures are by folder."""
+    from dataclasses import replace
+
+    from conftest import write_motions
+    from otpviz.evaluation.datasets import find_motion_files, load_motion, save_motion
+    from otpviz.evaluation.synthetic import static_handover_set
+    from otpviz.prediction.extended import ExtendedConfig
+    from otpviz.prediction.learned import load_weights, provenance
+    from otpviz.training.linear_prior import fit_linear_prior
+
+    walk_by = write_motions(tmp_path / "walk-by", 12, seed=3)
+    hesitant = tmp_path / "hesitant"
+    for m in static_handover_set(10, seed=4):
+        save_motion(replace(m, name=f"pause_{m.name}"), hesitant)
+    out = tmp_path / "w.npz"
+    proc = otpviz("fit", walk_by, "--hesitant", hesitant, "--no-renders", "--epochs", "2", "--hold-out", "2", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "training on 20 motions (10 hesitant), 2 held out" in proc.stderr
+    assert "of which walk-by:" in proc.stdout and "of which hesitant:" in proc.stdout
+    prov = provenance(out)
+    assert prov["held_out_motions"] == ["static_10", "static_11"] and len(prov["trained_motions"]) == 20
+    assert set(prov["cv_by_folder"]) == {"walk-by", "hesitant"} and "on all 20 motions" in prov["hesitant_models"]
+    trained = [load_motion(p) for p in find_motion_files([walk_by, hesitant]) if p.stem in prov["trained_motions"]]
+    models = load_weights(out).hesitant
+    np.testing.assert_allclose(models.walking_weights, fit_linear_prior(trained, ExtendedConfig()), atol=1e-12)
+    assert models.trees is not None and models.mlp.mean.shape == (len(FEATURE_NAMES),)
+    # without --hesitant the weights have none
+    proc = otpviz("fit", walk_by, "--no-renders", "--epochs", "2", "--hold-out", "2", "-o", out, "--force")
+    assert proc.returncode == 0, proc.stderr
+    assert load_weights(out).hesitant is None and provenance(out)["hesitant_models"] is None

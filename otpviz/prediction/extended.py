@@ -128,6 +128,11 @@ def walking_features(robot: np.ndarray, chest: np.ndarray, v_chest: np.ndarray, 
     return np.array([1.0, c[0], c[1], c[2], v_chest[0], v_chest[1], h[0], h[1], h[2], e, e * e, e * h[0], e * h[1], e * h[2]])
 
 
+def linear_prior(robot: np.ndarray, chest: np.ndarray, v_chest: np.ndarray, hand: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The walking prior's OTP (robot frame, m): robot + walking_features(...) @ weights (14, 3)."""
+    return robot + walking_features(robot, chest, v_chest, hand) @ weights
+
+
 #: a hand is never farther than this from its chest, horizontally (m): dev and dev-variation
 #: files, 99.9th percentile 0.65-0.69 m, at most 0.75 m (a keypoint snap)
 ARM_REACH_M = 0.75
@@ -316,7 +321,7 @@ class ExtendedPredictor:
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         """The OTP a walking person's reach heads for (robot frame, m): the linear prior."""
-        return self.robot + walking_features(self.robot, c, v_c, hand) @ self.walking_weights
+        return linear_prior(self.robot, c, v_c, hand, self.walking_weights)
 
     def _track_reach(self, t, c, v_rel, speed_rel, near, events) -> None:
         """A standing person's reach: its onset (t_0), then its relative speed peak (t_f). ``near``:

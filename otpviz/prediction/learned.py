@@ -4,7 +4,9 @@ What the models see is only what the depth pipeline gives a predictor: the hand 
 with their recent history (:class:`ReachFeatures`). A small MLP ensemble and gradient-boosted
 trees (:class:`Trees`) each predict OTP - hand; the walking prior is the mean of their mean and
 ``extended``'s linear prior (``mlp_share``), for a walker and for a standing person before a
-reach (a hesitant person's pause or step back). A walking person's reach ends when
+reach (a hesitant person's pause or step back). Weights fitted with hesitant motions carry a
+second set of these models and prior, trained on walk-by and hesitant motions alike, used once
+the approach has hesitated (:class:`Hesitation`). A walking person's reach ends when
 a second MLP on the same features says the transfer is due (its time-to-transfer estimate reaches
 ``end_ttt_s``). Everything else (walking or standing, the standing person's minimum-jerk reach) is
 ``extended``'s. Each step also gives its 90 % region (:class:`SpreadModel`), calibrated on dev by
@@ -17,6 +19,8 @@ provenance by ``otpviz fit`` (otpviz/training). Robot frame, meters and seconds 
 from __future__ import annotations
 
 import json
+import math
+from collections import deque
 from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 from pathlib import Path
@@ -24,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from otpviz.kinematics import least_squares_velocity, limit_speed
-from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track
+from otpviz.prediction.extended import ExtendedConfig, ExtendedPredictor, _Track, linear_prior
 from otpviz.types import Event, Phase, PredictionStep
 
 #: the shipped weights (otpviz fit writes them)
@@ -48,8 +52,8 @@ class LearnedConfig(ExtendedConfig):
     of the walking prior and where the time to transfer ends a walking reach."""
 
     name: str = "learned"
-    description: str = ("extended, its prior (walking, and standing before a reach) half an MLP and trees and its walking end "
-                         "a learnt time to transfer (on the hand and chest)")
+    description: str = ("extended, its prior (walking, and standing before a reach) half an MLP and trees (others once the "
+                         "approach hesitated) and its walking end a learnt time to transfer (on the hand and chest)")
     weights_file: str = ""
     #: the walking prior is this share of the learnt one (the mean of the MLP's and the trees')
     #: and the rest extended's linear prior. On dev renders (seeds 0, 2) the MLP alone got
@@ -106,9 +110,9 @@ class Mlp:
                 | {f"{prefix}b{k}": b for k, (_, b) in enumerate(self.layers)})
 
     def save(self, path: Path, provenance: dict, spread: SpreadModel | None = None, time_to_transfer: Mlp | None = None,
-             trees: Trees | None = None) -> None:
-        """This MLP (OTP - hand), optionally with the spread model, the time-to-transfer MLP and
-        the trees (OTP - hand)."""
+             trees: Trees | None = None, hesitant: OtpModels | None = None) -> None:
+        """This MLP (OTP - hand), optionally with the spread model, the time-to-transfer MLP, the
+        trees (OTP - hand) and the models for a hesitant approach."""
         arrays = self.arrays()
         if spread is not None:
             arrays |= {"spread_sigma": spread.sigma_m, "spread_scale_90": np.float64(spread.scale_90)}
@@ -116,6 +120,8 @@ class Mlp:
             arrays |= time_to_transfer.arrays(TTT_PREFIX)
         if trees is not None:
             arrays |= trees.arrays()
+        if hesitant is not None:
+            arrays |= hesitant.arrays(HESITANT_PREFIX)
         np.savez_compressed(path, provenance=np.array(json.dumps(provenance, indent=1)), **arrays)
 
 
@@ -134,6 +140,7 @@ def mean_and_std(members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 TTT_PREFIX = "ttt_"  # the time-to-transfer MLP's arrays in a weights file
 TREES_PREFIX = "trees_"  # the trees'
+HESITANT_PREFIX = "hesitant_"  # the hesitant models': their MLP's, trees' and linear prior's arrays after it
 
 
 @dataclass(frozen=True)
@@ -175,15 +182,31 @@ class Trees:
             node = 2 * node + (x.take(feature.take(node)) > threshold.take(node))
         return self.baseline + self._leaf_flat.take(node, axis=0).sum(axis=0)
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {f"{TREES_PREFIX}{k}": getattr(self, k) for k in TREES_ARRAYS}
+    def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        return {f"{prefix}{TREES_PREFIX}{k}": getattr(self, k) for k in TREES_ARRAYS}
 
 
 TREES_ARRAYS = ("baseline", "feature", "threshold", "leaf")
 
 
+@dataclass(frozen=True)
+class OtpModels:
+    """What makes a walking prior: the OTP - hand networks, the trees on the same features and
+    ``extended``'s linear prior (``walking_weights``, (14, 3))."""
+
+    mlp: Mlp
+    trees: Trees | None
+    walking_weights: np.ndarray
+
+    def arrays(self, prefix: str) -> dict[str, np.ndarray]:
+        trees = {} if self.trees is None else self.trees.arrays(prefix)
+        return self.mlp.arrays(prefix) | trees | {f"{prefix}walking_weights": np.asarray(self.walking_weights, float)}
+
+
 def _read_mlp(f, prefix: str = "") -> Mlp:
-    n = sum(1 for k in f.files if k.startswith(f"{prefix}w"))
+    n = 0
+    while f"{prefix}w{n}" in f.files:
+        n += 1
     return Mlp(f[f"{prefix}mean"], f[f"{prefix}scale"], tuple((f[f"{prefix}w{k}"], f[f"{prefix}b{k}"]) for k in range(n)))
 
 
@@ -207,28 +230,22 @@ class SpreadModel:
         return self.scale_90 * (self.sigma_m[mode] + self.sigma_m[3] * ensemble_std)
 
 
-def load_mlp(path: Path) -> Mlp:
-    """The MLP in ``path`` (``Mlp.save``); ValueError (one line) if it is not one. Read once per
-    version of the file: every reach builds a predictor."""
-    return _load_file(path)[0]
+@dataclass(frozen=True)
+class Weights:
+    """A weights file's models: the OTP - hand networks; optionally the spread model, the
+    time-to-transfer networks (features -> s, clipped at 1.5 s), the trees (features -> OTP -
+    hand) and the models for a hesitant approach."""
+
+    mlp: Mlp
+    spread: SpreadModel | None = None
+    time_to_transfer: Mlp | None = None
+    trees: Trees | None = None
+    hesitant: OtpModels | None = None
 
 
-def load_spread(path: Path) -> SpreadModel | None:
-    """The spread model saved with the MLP in ``path``; None if the file has none."""
-    return _load_file(path)[1]
-
-
-def load_time_to_transfer(path: Path) -> Mlp | None:
-    """The time-to-transfer MLP (features -> s, clipped at 1.5 s) in ``path``; None if it has none."""
-    return _load_file(path)[2]
-
-
-def load_trees(path: Path) -> Trees | None:
-    """The trees (features -> OTP - hand) in ``path``; None if it has none."""
-    return _load_file(path)[3]
-
-
-def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None, Mlp | None, Trees | None]:
+def load_weights(path: Path) -> Weights:
+    """The models in ``path`` (``Mlp.save``); ValueError (one line) if it does not hold them. Read
+    once per version of the file: every reach builds a predictor."""
     path = Path(path).resolve()
     try:
         stat = path.stat()
@@ -237,17 +254,33 @@ def _load_file(path: Path) -> tuple[Mlp, SpreadModel | None, Mlp | None, Trees |
     return _load(str(path), stat.st_mtime_ns, stat.st_size)
 
 
+def load_mlp(path: Path) -> Mlp:
+    return load_weights(path).mlp
+
+
+def load_spread(path: Path) -> SpreadModel | None:
+    return load_weights(path).spread
+
+
+def load_time_to_transfer(path: Path) -> Mlp | None:
+    return load_weights(path).time_to_transfer
+
+
 @lru_cache(maxsize=4)
-def _load(path: str, _mtime_ns: int, _size: int) -> tuple[Mlp, SpreadModel | None, Mlp | None, Trees | None]:
+def _load(path: str, _mtime_ns: int, _size: int) -> Weights:
     try:
         with np.load(path, allow_pickle=False) as f:
             mlp = _read_mlp(f)
             spread = SpreadModel(f["spread_sigma"], float(f["spread_scale_90"])) if "spread_sigma" in f.files else None
             ttt = _read_mlp(f, TTT_PREFIX) if f"{TTT_PREFIX}mean" in f.files else None
-            trees = tuple(f[f"{TREES_PREFIX}{k}"] for k in TREES_ARRAYS) if f"{TREES_PREFIX}leaf" in f.files else None
+            trees = _read_trees(f)
+            hesitant = None
+            if f"{HESITANT_PREFIX}mean" in f.files:
+                hesitant = (_read_mlp(f, HESITANT_PREFIX), _read_trees(f, HESITANT_PREFIX),
+                            f[f"{HESITANT_PREFIX}walking_weights"])
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{path}: not learned-predictor weights ({exc})") from None
-    for net, n_out in ((mlp, 3), (ttt, 1)):
+    for net, n_out in ((mlp, 3), (ttt, 1), (hesitant and hesitant[0], 3)):
         if net is not None and (not net.layers or net.mean.shape != (len(FEATURE_NAMES),)
                                 or net.layers[0][0].shape[1:2] != net.mean.shape or net.layers[-1][0].shape[2] != n_out):
             raise ValueError(f"{path}: a network on {net.mean.shape} features, expected {len(FEATURE_NAMES)} features "
@@ -255,7 +288,18 @@ def _load(path: str, _mtime_ns: int, _size: int) -> tuple[Mlp, SpreadModel | Non
     if spread is not None and (spread.sigma_m.shape != (4, 3) or not np.isfinite(spread.sigma_m).all()
                                or (spread.sigma_m < 0).any() or not 0 < spread.scale_90 < 100):
         raise ValueError(f"{path}: bad spread model (sigma {spread.sigma_m.shape}, scale {spread.scale_90})")
-    return mlp, spread, ttt, None if trees is None else _checked_trees(path, *trees)
+    if hesitant is not None:
+        net, raw_trees, prior = hesitant
+        if not (prior.shape == (14, 3) and prior.dtype.kind == "f" and np.isfinite(prior).all()):
+            raise ValueError(f"{path}: bad hesitant linear prior ({prior.shape} {prior.dtype}, expected (14, 3) finite)")
+        hesitant = OtpModels(net, None if raw_trees is None else _checked_trees(path, *raw_trees), prior)
+    return Weights(mlp, spread, ttt, None if trees is None else _checked_trees(path, *trees), hesitant)
+
+
+def _read_trees(f, prefix: str = "") -> tuple | None:
+    if f"{prefix}{TREES_PREFIX}leaf" not in f.files:
+        return None
+    return tuple(f[f"{prefix}{TREES_PREFIX}{k}"] for k in TREES_ARRAYS)
 
 
 def _checked_trees(path: str, baseline, feature, threshold, leaf) -> Trees:
@@ -312,15 +356,61 @@ def point_at(samples, t: float) -> tuple[float, float, float]:
     return samples[0][1:]
 
 
+#: the approach has hesitated if, within the last HESITATION_WINDOW_S, the chest came less than
+#: STALL_M nearer the robot in STALL_S or went RETREAT_M back from its nearest (horizontally)
+HESITATION_WINDOW_S = 4.0
+STALL_S, STALL_M = 1.5, 0.3
+RETREAT_M = 0.1
+HESITATION_STEP_S = 0.1  # the chest's distance is sampled this often
+
+
+class Hesitation:
+    """Whether a person's approach has hesitated, from the chest's horizontal distance to the
+    robot (m): a stall or a step back within the last ``HESITATION_WINDOW_S``. Once it has, it
+    counts as hesitated for ``HESITATION_WINDOW_S`` more: a person who walks on after a pause is
+    still a hesitant one. On the motion files a stall comes in the 3 s before the transfer in 5 %
+    of dev's walk-by motions and 71 % of dev-variation's. ``approached``: the chest has come
+    ``STALL_M`` nearer since it was first seen (a person standing all along has not: the paper's
+    setting)."""
+
+    def __init__(self) -> None:
+        self.samples: deque[tuple[float, float]] = deque()  # (t s, distance m)
+        self.until = -math.inf
+        self.approached = False
+
+    def add(self, t: float, distance_m: float) -> None:
+        if self.samples and t < self.samples[-1][0] + HESITATION_STEP_S - 1e-9:
+            return
+        self.samples.append((t, distance_m))
+        while self.samples[0][0] < t - HESITATION_WINDOW_S:
+            self.samples.popleft()
+        # the stall began when the chest was last STALL_M farther out (or the window's start)
+        farther = next((s for s, d in reversed(self.samples) if d >= distance_m + STALL_M), None)
+        self.approached = self.approached or farther is not None
+        began = self.samples[0][0] if farther is None else farther
+        if t - began > STALL_S or distance_m - min(d for _, d in self.samples) > RETREAT_M:
+            self.until = t + HESITATION_WINDOW_S
+
+    def hesitated(self, t: float) -> bool:
+        return t <= self.until
+
+
 class LearnedPredictor(ExtendedPredictor):
     """``extended``, whose walking prior is (partly) hand + mlp(features) and whose walking end
     is the time-to-transfer MLP's, each step with its spread when the weights file has a spread
-    model."""
+    model. With hesitant models in the weights, the prior is theirs while the approach has
+    hesitated; the time to the transfer stays the walk-by one (trained on hesitant people too, it
+    ended their reaches worse: docs/learned.md)."""
 
     def __init__(self, config: LearnedConfig, robot_position, human_position) -> None:
         super().__init__(config, robot_position, human_position)
-        weights = Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS
-        self.mlp, self.spread_model, self.time_to_transfer, self.trees = _load_file(weights)
+        w = load_weights(Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS)
+        self.spread_model, self.time_to_transfer = w.spread, w.time_to_transfer
+        self.walk_by = OtpModels(w.mlp, w.trees, self.walking_weights)
+        self.hesitant = w.hesitant
+        self.hesitation = Hesitation()
+        self._hesitant_now = False  # the prior comes from the hesitant models
+        self._hesitant_told = False  # ... as the last step that could carry an event said
         self.features = ReachFeatures(config.max_hand_speed_mps, config.max_rejected)
         #: what the latest step's spread was computed from: (mode, the walking prior's ensemble
         #: std in m); otpviz fit fits the spread model on these
@@ -335,22 +425,39 @@ class LearnedPredictor(ExtendedPredictor):
         self._ensemble_std = self._ttt = None
         return super()._observe(t, hand, chest)
 
+    def update(self, t: float, hand_position, body_position=None) -> PredictionStep:
+        step = super().update(t, hand_position, body_position)
+        if step.phase is not Phase.IDLE and self._hesitant_now != self._hesitant_told:
+            self._hesitant_told = self._hesitant_now
+            step = self.last = replace(step, events=(*step.events, Event.HESITATED if self._hesitant_now
+                                                     else Event.HESITATION_OVER))
+        return step
+
     def _add_chest(self, t: float, chest: np.ndarray | None) -> None:
         self.features.add(t, None, chest)
+        if chest is not None:
+            self.hesitation.add(t, float(np.hypot(*(chest[:2] - self.robot[:2]))))
         super()._add_chest(t, chest)
+
+    def _models(self) -> OtpModels:
+        """The models for this step's prior: the hesitant ones once the approach has hesitated,
+        and for a person who has stood since first seen (the walk-by models never saw one)."""
+        gate = self.hesitation
+        self._hesitant_now = self.hesitant is not None and (gate.hesitated(self.t_last) or not gate.approached)
+        return self.hesitant if self._hesitant_now else self.walk_by
 
     def _walking_prior(self, hand: np.ndarray, c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         """The learnt prior (robot frame, m), for a walker and for a standing person before a reach."""
-        share = self.config.mlp_share
+        share, models = self.config.mlp_share, self._models()
         self._x = self.features.vector(self.robot)
         if self.time_to_transfer is not None and self.started is not None:  # shown while predicting
             self._ttt = float(self.time_to_transfer(self._x)[0])
-        learnt, std = mean_and_std(self.mlp.members(self._x))  # OTP - hand
+        learnt, std = mean_and_std(models.mlp.members(self._x))  # OTP - hand
         self._ensemble_std = share * std
-        if self.trees is not None:
-            learnt = 0.5 * (learnt + self.trees(self._x))
+        if models.trees is not None:
+            learnt = 0.5 * (learnt + models.trees(self._x))
         learnt = hand + learnt
-        prior = share * learnt + (1.0 - share) * super()._walking_prior(hand, c, v_c)
+        prior = share * learnt + (1.0 - share) * linear_prior(self.robot, c, v_c, hand, models.walking_weights)
         if self._prior is not None:
             prior = limit_speed(self._prior[1], prior, self.t_last - self._prior[0], self.config.max_prior_speed_mps)
         self._prior = (self.t_last, prior)
@@ -360,8 +467,11 @@ class LearnedPredictor(ExtendedPredictor):
         """A standing person before a reach: the learnt prior, not extended's half-way point. A
         hesitant person pauses or steps back on the way, and where they will hand over still
         follows from where they are and what the hand does (dev-variation's files: the coarse box
-        22 -> 29 %, 0.5 s ahead 29 / 55 -> 37 / 63 %). A reach, once it starts, is extended's."""
-        if self.t0 is not None:
+        22 -> 29 %, 0.5 s ahead 29 / 55 -> 37 / 63 %). A person who has stood since first seen
+        (the paper's setting) gets it only from hesitant models: walk-by ones never saw such a
+        person (on the paper's synthetic handovers their prior left the coarse box on 5 of 80
+        more than the half-way point did). A reach, once it starts, is extended's."""
+        if self.t0 is not None or not (self.hesitation.approached or self.hesitant is not None):
             return super()._standing_step(t, c, v_c, rel, events)
         prior = self._walking_prior(self.hand.last, c, v_c)
         return prior, 0.0, None, prior

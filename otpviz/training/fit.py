@@ -3,9 +3,12 @@
 What is fitted (each from the same training rows, :mod:`otpviz.training.samples`): an ensemble of
 networks and gradient-boosted trees for OTP - hand over the last second and a half before the
 transfer (the predictor averages the two), and a second ensemble for the time to the transfer.
-The motions' own files are used as recorded and in noisy, turned copies; with ``renders`` each
-trained-on motion is also rendered from its skeleton (``otpviz synth``) and tracked by the depth
-pipeline, so the models see the tracker's errors.
+Hesitant motions (``--hesitant``) train a second set of OTP models and linear prior with the
+walk-by ones, for the predictor to use once an approach has hesitated; the first set and the
+time to the transfer are trained on the walk-by motions alone. The motions' own files are used
+as recorded and in noisy, turned copies; with ``renders`` each trained-on motion is also
+rendered from its skeleton (``otpviz synth``) and tracked by the depth pipeline, so the models
+see the tracker's errors.
 
 Figures: a ``folds``-fold cross-validation by motion on the trained-on motions (each fold's models
 and linear prior fitted on the other folds), and the final models on the held-out motions (the
@@ -34,7 +37,10 @@ from otpviz.evaluation.recordings import tracked_motion
 from otpviz.evaluation.runner import evaluate
 from otpviz.geometry import Intrinsics
 from otpviz.prediction.extended import ExtendedConfig
-from otpviz.prediction.learned import FEATURE_NAMES, LearnedConfig, LearnedPredictor, Mlp, SpreadModel, Trees
+from otpviz.prediction.learned import (
+    FEATURE_NAMES, HESITATION_WINDOW_S, RETREAT_M, STALL_M, STALL_S, LearnedConfig, LearnedPredictor, OtpModels, SpreadModel,
+    Weights,
+)
 from otpviz.sidecars import DataError
 from otpviz.sources.synthetic import plan_renders
 from otpviz.training import models, samples
@@ -84,6 +90,7 @@ class TrainingData:
     held_out: list[Motion]
     files: dict[str, Path]  # motion name -> its hand CSV
     left_out: dict[str, str]  # motion name -> why it was not used
+    hesitant: frozenset[str] = frozenset()  # names of the trained-on motions given as hesitant
 
     def inputs(self) -> list[Path]:
         """Every file a fit may read: each motion's CSV, sidecar, chest track and skeleton."""
@@ -98,14 +105,18 @@ class TrainingData:
         return list(dict.fromkeys(p.parent.name for p in self.files.values()))
 
 
-def split(paths: list[Path], hold_out: int, folds: int = FOLDS) -> TrainingData:
+def split(paths: list[Path], hold_out: int, folds: int = FOLDS, hesitant: list[Path] = ()) -> TrainingData:
     """The motions of ``paths`` (files or folders, in the order given, each folder in natural
     order; a motion named twice counts once): the last ``hold_out`` held out, the others trained
-    on, those not valid or without a chest track left out. DataError (one line) if a file cannot be
-    read or too few motions are left to cross-validate."""
+    on, those not valid or without a chest track left out. The motions of ``hesitant`` are trained
+    on too, marked hesitant (never held out). DataError (one line) if a file cannot be read or too
+    few motions are left to cross-validate."""
     files = list(dict.fromkeys(p.resolve() for p in find_motion_files(paths)))
     if not 0 <= hold_out < len(files):
         raise DataError(f"--hold-out {hold_out}: must be in 0..{len(files) - 1} ({len(files)} motions found)")
+    held_names = {p.stem for p in files[len(files) - hold_out:]}
+    hesitant_files = [p for p in dict.fromkeys(p.resolve() for p in find_motion_files(list(hesitant))) if p not in files]
+    files += hesitant_files
     motions = [load_motion(p) for p in files]
     twice = [n for n, c in Counter(m.name for m in motions).items() if c > 1]
     if twice:
@@ -113,13 +124,13 @@ def split(paths: list[Path], hold_out: int, folds: int = FOLDS) -> TrainingData:
     left_out = {m.name: "marked invalid" if not m.valid else "no chest track (<name>_chest.csv)"
                 for m in motions if not (m.valid and m.chest is not None)}
     usable = [m for m in motions if m.name not in left_out]
-    held_names = {p.stem for p in files[len(files) - hold_out:]}
     train = [m for m in usable if m.name not in held_names]
     held = [m for m in usable if m.name in held_names]
     if len(train) < 2 * folds:
         raise DataError(f"{', '.join(map(str, paths))}: {len(train)} valid motions with a chest track to train on; "
                         f"{folds}-fold cross-validation needs at least {2 * folds}")
-    return TrainingData(train, held, {p.stem: p for p in files}, left_out)
+    return TrainingData(train, held, {p.stem: p for p in files}, left_out,
+                        frozenset(p.stem for p in hesitant_files) - left_out.keys())
 
 
 def check_renderable(data: TrainingData) -> None:
@@ -159,18 +170,23 @@ def tracked_renders(data: TrainingData, seeds=RENDER_SEEDS, workers: int | None 
     return out
 
 
-def train_all(motions, settings: FitSettings, net_seed: int, tracked=None) -> tuple[Mlp, Mlp, Trees]:
-    """The OTP ensemble, the time-to-transfer ensemble and the OTP trees trained on ``motions``
-    (and their tracked renders in ``tracked``)."""
-    x, y, xt, ts = samples.samples(motions, settings.seed, tracked)
-    return (models.train(x, y, net_seed, settings.epochs),
-            models.train(xt, ts, net_seed + TTT_SEED_OFFSET, settings.ttt_epochs),
-            models.fit_trees(x, y))
+def train_all(motions, settings: FitSettings, net_seed: int, tracked=None, hesitant: frozenset[str] = frozenset()) -> Weights:
+    """The OTP ensemble, the time-to-transfer ensemble and the OTP trees trained on the walk-by
+    ``motions`` (those not named in ``hesitant``), and their tracked renders in ``tracked``; if
+    ``hesitant`` names any of them, the hesitant models trained on all of them."""
+    walk_by = [m for m in motions if m.name not in hesitant]
+    x, y, xt, ts = samples.samples(walk_by, settings.seed, tracked)
+    both = None
+    if len(walk_by) < len(motions):
+        xb, yb, _, _ = samples.samples(motions, settings.seed, tracked)
+        both = OtpModels(models.train(xb, yb, net_seed, settings.epochs), models.fit_trees(xb, yb),
+                         fit_linear_prior(motions, ExtendedConfig()))
+    return Weights(models.train(x, y, net_seed, settings.epochs), None,
+                   models.train(xt, ts, net_seed + TTT_SEED_OFFSET, settings.ttt_epochs), models.fit_trees(x, y), both)
 
 
-def save_weights(nets: tuple[Mlp, Mlp, Trees], path: Path, spread: SpreadModel | None = None,
-                 provenance: dict | None = None) -> Path:
-    nets[0].save(path, provenance or {}, spread, nets[1], nets[2])
+def save_weights(w: Weights, path: Path, spread: SpreadModel | None = None, provenance: dict | None = None) -> Path:
+    w.mlp.save(path, provenance or {}, spread, w.time_to_transfer, w.trees, w.hesitant)
     return path
 
 
@@ -231,8 +247,9 @@ def cross_validation(data: TrainingData, settings: FitSettings, work: Path, trac
     for k, fold in enumerate(fold_indices(len(dev), settings)):
         test = set(fold.tolist())
         train_on = [m for i, m in enumerate(dev) if i not in test]
-        nets = train_all(train_on, settings, settings.seed + 100 * (k + 1), tracked)
-        prior = tuple(map(tuple, fit_linear_prior(train_on, ExtendedConfig())))
+        nets = train_all(train_on, settings, settings.seed + 100 * (k + 1), tracked, data.hesitant)
+        walk_by = [m for m in train_on if m.name not in data.hesitant]
+        prior = tuple(map(tuple, fit_linear_prior(walk_by, ExtendedConfig())))
         folded.append((nets, prior, [dev[i] for i in sorted(test)]))
         on_fold()
     # weights are cached by file: every model gets a file of its own
@@ -243,7 +260,7 @@ def cross_validation(data: TrainingData, settings: FitSettings, work: Path, trac
 
 
 def fit(data: TrainingData, settings: FitSettings, workers: int | None = None,
-        progress: Progress = quiet) -> tuple[tuple[Mlp, Mlp, Trees], SpreadModel, dict]:
+        progress: Progress = quiet) -> tuple[Weights, SpreadModel, dict]:
     """The final models (trained on every trained-on motion), the spread model fitted on the
     cross-validated predictions, and their provenance."""
     tracked = tracked_renders(data, workers=workers, progress=progress) if settings.renders else None
@@ -257,7 +274,7 @@ def fit(data: TrainingData, settings: FitSettings, workers: int | None = None,
         folder_of = {name: p.parent.name for name, p in data.files.items()}
         cv_by_folder = {f: headline([s for s in cv_scores if folder_of[s.name] == f]) for f in data.folders} \
             if len(data.folders) > 1 else None
-        nets = train_all(data.train, settings, settings.seed, tracked)
+        nets = train_all(data.train, settings, settings.seed, tracked, data.hesitant)
         bar.update(1)
         held = headline(scores(config(save_weights(nets, work / "final.npz", spread)), data.held_out)) if data.held_out else None
     return nets, spread, provenance(data, settings, spread, cv, held, cv_by_folder)
@@ -269,9 +286,10 @@ def provenance(data: TrainingData, settings: FitSettings, spread: SpreadModel, c
     renders = (f"; and each motion rendered from its skeleton (otpviz synth {RENDER_RESOLUTION[0]}x{RENDER_RESOLUTION[1]} at "
                f"{RENDER_FPS} fps, noise seed{'s' * (len(RENDER_SEEDS) > 1)} {', '.join(map(str, RENDER_SEEDS))}) and tracked "
                "by the depth pipeline") if s.renders else "; no renders"
+    hesitant_folders = ", ".join(dict.fromkeys(data.files[n].parent.name for n in sorted(data.hesitant)))
     return {
-        "data": f"{', '.join(data.folders)}: {len(data.train)} valid motions trained on, "
-                f"{len(data.held_out)} held out (the last {s.hold_out} given), {len(data.left_out)} left out",
+        "data": f"{', '.join(data.folders)}: {len(data.train)} valid motions trained on"
+                f"{f' ({len(data.hesitant)} hesitant: {hesitant_folders})' if data.hesitant else ''}, {len(data.held_out)} held out (the last {s.hold_out} walk-by given), {len(data.left_out)} left out",
         "split": f"{s.folds}-fold cross-validation by motion on the trained ones (permutation seed {s.seed}; each fold's "
                  "linear prior refitted on its training motions)",
         "seed": s.seed,
@@ -281,6 +299,11 @@ def provenance(data: TrainingData, settings: FitSettings, spread: SpreadModel, c
                  f"over the last {samples.TRAIN_WINDOW_S} s; averaged with {models.TREES} gradient-boosted trees of depth "
                  f"{models.TREE_DEPTH} on the same (learning rate {models.TREE_LEARNING_RATE}, at least {models.TREE_MIN_LEAF} "
                  f"frames a leaf, L2 {models.TREE_L2}, {models.TREE_BINS} quantile bins)",
+        "hesitant_models": None if not data.hesitant else
+            f"OTP networks, trees and linear prior as above, on all {len(data.train)} motions (the others on the "
+            f"{len(data.train) - len(data.hesitant)} walk-by ones alone); used once the approach hesitated: within the "
+            f"last {HESITATION_WINDOW_S:g} s the chest came less than {STALL_M:g} m nearer the robot in {STALL_S:g} s or "
+            f"went {RETREAT_M:g} m back from its nearest",
         "time_to_transfer_model": f"the same with 1 output, {s.ttt_epochs} epochs, seeds + {TTT_SEED_OFFSET}; target the time "
                                   f"to the transfer clipped at {samples.TTT_CLIP_S} s, from {samples.TTT_BEFORE_S} s before it "
                                   f"to {samples.TTT_AFTER_S} s after",
