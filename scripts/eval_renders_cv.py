@@ -13,8 +13,8 @@ directory.
 
 Trains the folds first, as ``otpviz fit DEV --hesitant DEV-VARIATION --hold-out 50`` does, on the
 files and on renders of its render seeds (about 30 minutes), then tracks every recording (about
-90 s for 291 renders at 424x240). A fold's models saw renders of the other folds' motions only, so renders of any seed
-are fair to score.
+90 s for 291 renders at 424x240). A fold's models saw renders of the other folds' motions only, so
+renders of any seed are fair to score.
 """
 
 from __future__ import annotations

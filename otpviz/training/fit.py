@@ -289,7 +289,8 @@ def provenance(data: TrainingData, settings: FitSettings, spread: SpreadModel, c
     hesitant_folders = ", ".join(dict.fromkeys(data.files[n].parent.name for n in sorted(data.hesitant)))
     return {
         "data": f"{', '.join(data.folders)}: {len(data.train)} valid motions trained on"
-                f"{f' ({len(data.hesitant)} hesitant: {hesitant_folders})' if data.hesitant else ''}, {len(data.held_out)} held out (the last {s.hold_out} walk-by given), {len(data.left_out)} left out",
+                f"{f' ({len(data.hesitant)} hesitant: {hesitant_folders})' if data.hesitant else ''}, "
+                f"{len(data.held_out)} held out (the last {s.hold_out} of DATA), {len(data.left_out)} left out",
         "split": f"{s.folds}-fold cross-validation by motion on the trained ones (permutation seed {s.seed}; each fold's "
                  "linear prior refitted on its training motions)",
         "seed": s.seed,
@@ -303,7 +304,7 @@ def provenance(data: TrainingData, settings: FitSettings, spread: SpreadModel, c
             f"OTP networks, trees and linear prior as above, on all {len(data.train)} motions (the others on the "
             f"{len(data.train) - len(data.hesitant)} walk-by ones alone); used once the approach hesitated: within the "
             f"last {HESITATION_WINDOW_S:g} s the chest came less than {STALL_M:g} m nearer the robot in {STALL_S:g} s or "
-            f"went {RETREAT_M:g} m back from its nearest",
+            f"went {RETREAT_M:g} m back from its nearest; and for a person standing since first seen",
         "time_to_transfer_model": f"the same with 1 output, {s.ttt_epochs} epochs, seeds + {TTT_SEED_OFFSET}; target the time "
                                   f"to the transfer clipped at {samples.TTT_CLIP_S} s, from {samples.TTT_BEFORE_S} s before it "
                                   f"to {samples.TTT_AFTER_S} s after",
