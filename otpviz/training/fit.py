@@ -173,12 +173,15 @@ def tracked_renders(data: TrainingData, seeds=RENDER_SEEDS, workers: int | None 
 def train_all(motions, settings: FitSettings, net_seed: int, tracked=None, hesitant: frozenset[str] = frozenset()) -> Weights:
     """The OTP ensemble, the time-to-transfer ensemble and the OTP trees trained on the walk-by
     ``motions`` (those not named in ``hesitant``), and their tracked renders in ``tracked``; if
-    ``hesitant`` names any of them, the hesitant models trained on all of them."""
-    walk_by = [m for m in motions if m.name not in hesitant]
-    x, y, xt, ts = samples.samples(walk_by, settings.seed, tracked)
+    ``hesitant`` names any of them, the hesitant models trained on all of them. One pass of
+    training rows serves both: a walk-by motion's rows are the same either way as long as the
+    walk-by motions come first (as :func:`split` orders them; the noise is drawn motion by
+    motion)."""
+    walk_by = np.array([m.name not in hesitant for m in motions])
+    xb, yb, xt, ts, jx, jt = samples.samples(motions, settings.seed, tracked)
+    x, y, xt, ts = xb[walk_by[jx]], yb[walk_by[jx]], xt[walk_by[jt]], ts[walk_by[jt]]
     both = None
-    if len(walk_by) < len(motions):
-        xb, yb, _, _ = samples.samples(motions, settings.seed, tracked)
+    if not walk_by.all():
         both = OtpModels(models.train(xb, yb, net_seed, settings.epochs), models.fit_trees(xb, yb),
                          fit_linear_prior(motions, ExtendedConfig()))
     return Weights(models.train(x, y, net_seed, settings.epochs), None,

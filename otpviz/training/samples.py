@@ -47,20 +47,22 @@ def frames(motions, seed: int, tracked: dict[str, list[Motion]] | None = None):
                 yield j, copy, m, float(t), feats, m.hand[k]
 
 
-def samples(motions, seed: int, tracked: dict[str, list[Motion]] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def samples(motions, seed: int, tracked: dict[str, list[Motion]] | None = None) -> tuple[np.ndarray, ...]:
     """(features, OTP - hand (N, 3) m) over the training window of each motion and its copies
     (:func:`frames`); then (features, time to the transfer (N, 1) s) over the time-to-transfer
-    network's frames of the same copies."""
-    xs, ys, xt, ts = [], [], [], []
-    for _, _, m, t, feats, hand in frames(motions, seed, tracked):
+    network's frames of the same copies; then the index in ``motions`` of each row of the two."""
+    xs, ys, xt, ts, jx, jt = [], [], [], [], [], []
+    for j, _, m, t, feats, hand in frames(motions, seed, tracked):
         if m.transfer_time - TTT_BEFORE_S <= t <= m.transfer_time + TTT_AFTER_S:
             x = feats.vector(m.robot_position)
             xt.append(x)
             ts.append([min(m.transfer_time - t, TTT_CLIP_S)])
+            jt.append(j)
             if t <= m.transfer_time and t >= m.transfer_time - TRAIN_WINDOW_S:
                 xs.append(x)
                 ys.append(m.reference_otp - hand)
-    return np.array(xs), np.array(ys), np.array(xt), np.array(ts)
+                jx.append(j)
+    return np.array(xs), np.array(ys), np.array(xt), np.array(ts), np.array(jx, int), np.array(jt, int)
 
 
 def turned(m: Motion, angle_rad: float) -> Motion:
