@@ -110,6 +110,42 @@ def test_hanging_hand_beside_the_hip_is_found_and_tracked():
     assert obs.status is not TrackStatus.LOST and np.linalg.norm(obs.position_robot - truth) < 0.03
 
 
+@pytest.mark.parametrize("reaching", [False, True], ids=["hanging", "reaching"])
+def test_a_hand_is_the_free_end_of_an_arm_and_a_chest_or_thigh_is_not(reaching):
+    """On a rendered body the body's points around a hand lie one way (up the forearm); around
+    the chest, a thigh or a reaching forearm's middle, all round."""
+    j = standing(x=0.1, y=1.5, hand=np.array([-0.15, 1.0, 1.1]) if reaching else None)
+    est, _ = track([j] * 8)[-1]
+    init = DepthInitializer(MOUNT)
+    assert init.inside_surface(MOUNT.to_camera(hand_center(j)), est) == ""
+    surfaces = {"chest": j[B.CHEST] + [0.0, -0.1, 0.0], "thigh": (j[B.R_HIP] + j[B.R_KNEE]) / 2 + [0.0, -0.08, 0.0]}
+    if reaching:
+        surfaces["forearm"] = (j[B.R_ELBOW] + j[B.R_WRIST]) / 2
+    for name, p in surfaces.items():
+        assert "inside a surface" in init.inside_surface(MOUNT.to_camera(p), est), name
+    assert init.inside_surface(MOUNT.to_camera(j[B.CHEST]), None) == ""  # no tracked body: nothing to judge by
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.integers(5, 40))
+def test_shell_resultant_closed_form(ux, uy, uz, n):
+    from otpviz.tracking.init import SHELL_M, SHELL_MIN_POINTS, shell_resultant
+
+    u = np.array([ux, uy, uz])
+    if np.linalg.norm(u) < 0.1:
+        u = np.array([1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    p = np.array([0.1, 1.5, 1.0])
+    r = np.linspace(SHELL_M[0] + 1e-3, SHELL_M[1] - 1e-3, n)
+    one_way = p + r[:, None] * u
+    assert shell_resultant(one_way, p) == pytest.approx(1.0)
+    both_ways = np.concatenate([one_way, p - r[:, None] * u])
+    assert shell_resultant(both_ways, p) == pytest.approx(0.0, abs=1e-9)
+    outside = p + np.concatenate([r * 0.5, r * 2.0])[:, None] * u  # nearer than the shell or beyond it
+    assert shell_resultant(outside, p) is None
+    assert shell_resultant(one_way[: SHELL_MIN_POINTS - 1], p) is None
+
+
 def test_an_arm_pointing_at_the_camera():
     """The end of a reach: the hand 0.5 m in front of the chest at camera height, the forearm
     foreshortened along the camera's axis."""

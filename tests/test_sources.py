@@ -434,6 +434,19 @@ def test_truth_replays_reproduce_the_session_then_swap_in_the_truth(dev_set, tmp
     assert not np.allclose(true_hand.end_error, session["extended"].end_error)
     every = sink.replay(ann, configs, *TRUTH_REPLAYS["no tracker"])["extended"]
     assert len(every.trace.t) == sink.frames
+    # where the sidecar says the hand cannot be seen, even a perfect tracker has nothing to feed
+    assert 0 < sink.seeable.count(False) == sink.hidden
+    sink.seeable = [True] * sink.frames
+    visible = sink.replay(ann, configs, *TRUTH_REPLAYS["truth where visible"])["extended"].trace
+    np.testing.assert_array_equal(visible.integrated, every.trace.integrated)
+    hidden = range(visible.first + 3, visible.first + 8)
+    for k in hidden:
+        sink.seeable[k] = False
+    held = sink.replay(ann, configs, *TRUTH_REPLAYS["truth where visible"])["extended"].trace
+    assert all(np.array_equal(held.integrated[k], held.integrated[hidden[0] - 1]) for k in hidden)
+    assert not np.array_equal(held.integrated[hidden[-1] + 1], held.integrated[hidden[0] - 1])
+    sink.seeable[0] = None  # visibility unknown: no replay that needs it
+    assert sink.replay(ann, configs, *TRUTH_REPLAYS["truth where visible"]) is None
     sink.chest_truth[5] = np.full(3, np.nan)  # no truth at a frame: no replay that needs it
     assert sink.replay(ann, configs, *TRUTH_REPLAYS["true chest"]) is None
     assert sink.replay(ann, configs, *TRUTH_REPLAYS["true hand"]) is not None

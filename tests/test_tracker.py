@@ -550,6 +550,41 @@ def test_async_initializer_passes_reanchoring_and_checks_through():
     assert "reanchored" in events
 
 
+def test_a_track_inside_a_surface_is_re_anchored_or_hidden():
+    """A tracked point the initializer takes for the inside of a surface (a forearm's middle, a
+    thigh) is not reported as the hand: the track moves to the end of an arm where the
+    initializer finds one, else goes on HIDDEN, its position kept but not vouched for."""
+    hand, other = np.array([0.15, 0.05, 1.0]), np.array([-0.12, 0.05, 1.0])
+    scene = person_scene(hand, hand_radius_m=0.04)
+    scene.add_sphere(other, 0.04)
+    frames = [depth_frame(scene.render(SMALL), SMALL, k / 30, k) for k in range(4)]
+
+    class Surface(Initializer):
+        def __init__(self, anchor):
+            self.anchor = anchor
+
+        def detect(self, frame, body=None):
+            return hand
+
+        def reanchor(self, frame, body=None, current=None):
+            return self.anchor
+
+        def inside_surface(self, position_cam, body=None):
+            return "inside" if np.linalg.norm(position_cam - hand) < 0.05 else ""
+
+    def observe(initializer):
+        tracker = HandTracker(initializer=initializer, mount=CameraMount(), clock=FakeClock(), reanchor_frames=0)
+        return [o for f in frames for o in tracker.process(f) + tracker.flush()]
+
+    hidden = observe(AsyncInitializer(Surface(None)))  # the wrapper passes the check through
+    assert [o.status for o in hidden] == [TrackStatus.INITIALIZED] + [TrackStatus.HIDDEN] * 3
+    assert all(o.reason == "inside" and np.linalg.norm(o.position - hand) < 0.02 for o in hidden[1:])
+    moved = observe(Surface(other))
+    assert [o.status for o in moved] == [TrackStatus.INITIALIZED] * 2 + [TrackStatus.TRACKING] * 2
+    assert moved[1].events == ("reanchored",)
+    assert all(np.linalg.norm(o.position - other) < 0.02 for o in moved[1:])
+
+
 def test_a_flying_pixel_in_front_of_the_hand_is_not_the_seed():
     """Stereo depth puts lone pixels between a silhouette and the wall behind it. One lying
     nearer the predicted position than the hand's surface would be the seed of a one-point region;

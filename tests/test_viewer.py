@@ -442,15 +442,20 @@ def test_eval_dashboard(tmp_path, otpviz):
     proc = otpviz("eval", motions, "--rrd", tmp_path / "d.txt")
     assert proc.returncode == 2 and "--rrd" in proc.stderr
     # on recordings, the tracking figures come along
-    proc = otpviz("eval", BUNDLED, "--rrd", tmp_path / "r.rrd")
+    md, js = tmp_path / "r.md", tmp_path / "r.json"
+    proc = otpviz("eval", BUNDLED, "--rrd", tmp_path / "r.rrd", "--markdown", md, "--json", js)
     assert proc.returncode == 0, proc.stderr
+    tr = json.loads(js.read_text())["tracking"]
+    assert (f"Hand in view: {tr['visible_frames']} frames, {tr['lost_visible_frames']} lost" in md.read_text()
+            and f"{tr['reach_wrong_frames']} of {tr['reach_frames']} frames tracked more than 15 cm off" in md.read_text())
     chunks = chunks_by_path(tmp_path / "r.rrd")
     (doc,) = chunks["/tracking"]
     assert "error_median_m" in str(doc.to_record_batch().to_pylist()) and BUNDLED.stem in str(doc.to_record_batch().to_pylist())
     # and where the chain loses: its sidecar has the true hand and chest at every frame
     (doc,) = chunks["/replays"]
     text = str(doc.to_record_batch().to_pylist())
-    assert all(f"| paper | {inputs} |" in text for inputs in ("end to end", "true hand", "true chest", "true hand and chest"))
+    assert all(f"| paper | {inputs} |" in text for inputs in ("end to end", "true hand", "true chest", "true hand and chest",
+                                                                  "truth where visible", "no tracker"))
     assert "paper, true hand" in str([c.to_record_batch().column("TextDocument:text").to_pylist() for c in chunks["/motion/figures"]])
 
 

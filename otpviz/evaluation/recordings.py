@@ -28,11 +28,13 @@ REACH_WINDOW_S = 1.0
 REACH_WRONG_M = 0.15
 #: where the sidecar has the ground truth at every frame, the predictors are also replayed with
 #: it in place of a tracker's output, to show which stage of the chain loses the points:
-#: name -> (the hand, the chest: "tracked" or "truth"; the frames: "tracked" or "every")
+#: name -> (the hand, the chest: "tracked" or "truth"; the frames: "tracked", "visible" (the
+#: sidecar says the hand can be seen: what a perfect tracker could report) or "every")
 TRUTH_REPLAYS = {
     "true chest": ("tracked", "truth", "tracked"),
     "true hand": ("truth", "tracked", "tracked"),
     "true hand and chest": ("truth", "truth", "tracked"),
+    "truth where visible": ("truth", "truth", "visible"),
     "no tracker": ("truth", "truth", "every"),
 }
 
@@ -50,6 +52,7 @@ class EvalSink:
     chest: list = field(default_factory=list)  # the body tracker's chest per frame (m), NaN without
     hand_truth: list = field(default_factory=list)  # the sidecar's hand per frame (m), NaN without
     chest_truth: list = field(default_factory=list)  # and its chest
+    seeable: list = field(default_factory=list)  # per frame, whether the sidecar says the hand can be seen (None: unknown)
     #: TRUTH_REPLAYS name -> every configuration's score, where the sidecar allows them
     replays: dict[str, dict[str, MotionScore]] = field(default_factory=dict)
     errors_m: list[float] = field(default_factory=list)
@@ -101,6 +104,7 @@ class EvalSink:
         self.chest.append(_or_nan(obs.body_robot))
         self.hand_truth.append(_or_nan(sf.truth))
         self.chest_truth.append(_or_nan(sf.chest_truth))
+        self.seeable.append(sf.hand_visible)
         for name in self.configs:
             self.steps.setdefault(name, []).append(sf.steps[name])
 
@@ -114,13 +118,16 @@ class EvalSink:
 
     def replay(self, ann: Annotation, configs: list, hand: str, chest: str, frames: str) -> dict[str, MotionScore] | None:
         """Every configuration's score with its predictor fed, at the frames the hand was tracked
-        (``frames="tracked"``, coasting through the others) or at every frame, the tracked or the
-        true hand and chest (see TRUTH_REPLAYS); None where the truth asked for is missing at a
-        frame."""
+        (``frames="tracked"``, coasting through the others), could be seen (``"visible"``) or at
+        every frame, the tracked or the true hand and chest (see TRUTH_REPLAYS); None where the
+        truth asked for is missing at a frame, or for ``"visible"`` the hand's visibility."""
         hands = {"tracked": np.array(self.hand), "truth": np.array(self.hand_truth)}
         chests = {"tracked": np.array(self.chest), "truth": np.array(self.chest_truth)}
         t, h, c = np.array(self.times), hands[hand].reshape(-1, 3), chests[chest].reshape(-1, 3)
-        fed = np.isfinite(hands["tracked"].reshape(-1, 3)).all(axis=1) if frames == "tracked" else np.ones(len(t), bool)
+        if frames == "visible" and None in self.seeable:
+            return None
+        fed = {"tracked": np.isfinite(hands["tracked"].reshape(-1, 3)).all(axis=1),
+               "visible": np.array(self.seeable, bool), "every": np.ones(len(t), bool)}[frames]
         truth = [a for name, a in ((hand, h), (chest, c)) if name == "truth"]
         if not len(t) or any(not np.isfinite(a).all() for a in truth):
             return None
@@ -214,7 +221,7 @@ def evaluate_recording(path: Path, configs: list) -> tuple[dict, EvalSink] | Ski
     scores = sink.scores(path.stem, ann.reference_otp, ann.transfer_time)
     replays = {name: sink.replay(ann, configs, *spec) for name, spec in TRUTH_REPLAYS.items()}
     sink.replays = {name: r for name, r in replays.items() if r is not None}
-    for per_frame in (sink.steps, sink.hand, sink.times, sink.chest, sink.hand_truth, sink.chest_truth):
+    for per_frame in (sink.steps, sink.hand, sink.times, sink.chest, sink.hand_truth, sink.chest_truth, sink.seeable):
         per_frame.clear()  # scored here: what was fed need not travel back from a worker
     return scores, sink
 

@@ -199,10 +199,22 @@ def format_markdown(result: EvalResult, command: str) -> str:
         lines += ["", f"Tracking: {tr['frames']} frames, {tr['lost_frames']} lost; hand error median "
                       f"{100 * tr['error_median_m']:.1f} cm, p95 {100 * tr['error_p95_m']:.1f} cm; delay median "
                       f"{tr['delay_ms_median']:.2f} ms."]
+        if tr.get("visible_frames"):
+            lines[-1] += (f" Hand in view: {tr['visible_frames']} frames, {tr['lost_visible_frames']} lost "
+                          f"({_share(tr['lost_visible_frames'], tr['visible_frames'])}), "
+                          f"{tr.get('visible_reported_hidden_frames', 0)} reported hidden.")
+        if tr.get("hidden_frames"):
+            lines[-1] += (f" Hand hidden: {tr['hidden_frames']} frames, {tr['hidden_tracked_frames']} reported tracked "
+                          f"({_share(tr['hidden_tracked_frames'], tr['hidden_frames'])}).")
         if tr.get("reach_error_median_m") is not None:
             lines[-1] += (f" Last second before the transfer: error median {100 * tr['reach_error_median_m']:.1f} cm, "
-                          f"p95 {100 * tr['reach_error_p95_m']:.1f} cm.")
+                          f"p95 {100 * tr['reach_error_p95_m']:.1f} cm, {tr['reach_wrong_frames']} of "
+                          f"{tr['reach_frames']} frames tracked more than 15 cm off.")
     return "\n".join(lines) + "\n"
+
+
+def _share(part: int, whole: int) -> str:
+    return f"{100 * part / whole:.1f} %" if whole else "-"
 
 
 CSV_FIELDS = [

@@ -75,6 +75,12 @@ class Initializer:
         """Why a tracked position (camera frame, m) cannot be the hand, or "" if it can."""
         return ""
 
+    def inside_surface(self, position_cam: np.ndarray, body=None) -> str:
+        """Why a tracked position (camera frame, m) lies inside a surface (the middle of a
+        forearm, a thigh, the torso) rather than at the free end of an arm, or "" if it may be a
+        hand. Only initializers that look at the whole person can say."""
+        return ""
+
     def arm_root(self, body=None) -> np.ndarray | None:
         """The tracked hand's shoulder (camera frame, m) on a tracked body, or None."""
         return None
@@ -372,6 +378,17 @@ class DepthInitializer(Initializer):
             return ""
         return f"the tracked point cannot be the {self.hand} hand of the tracked body"
 
+    def inside_surface(self, position_cam: np.ndarray, body=None) -> str:
+        """See :meth:`Initializer.inside_surface`: on a tracked body, the body's points in a shell
+        around the position (SHELL_M) lie all around it, not to one side as a forearm does
+        behind a hand (their mean direction's length below END_MIN_RESULTANT)."""
+        if not _usable(body):
+            return ""
+        r = shell_resultant(body.points[body.mask], self.mount.to_robot(position_cam))
+        if r is None or r >= END_MIN_RESULTANT:
+            return ""
+        return f"the tracked point is inside a surface, not at the end of an arm (resultant {r:.2f})"
+
     def _tip(self, frame: Frame, strict: bool) -> np.ndarray:
         """The hand: see the class docstring. ``strict``: only a hand on the ``hand`` side."""
         mask, robot, z = self.person_mask(frame)
@@ -457,6 +474,9 @@ class AsyncInitializer(Initializer):
     def implausible(self, position_cam: np.ndarray, body=None) -> str:
         return self.inner.implausible(position_cam, body)
 
+    def inside_surface(self, position_cam: np.ndarray, body=None) -> str:
+        return self.inner.inside_surface(position_cam, body)
+
     def arm_root(self, body=None) -> np.ndarray | None:
         return self.inner.arm_root(body)
 
@@ -487,6 +507,27 @@ LEG_RADIUS_M, LEG_BELOW_M, LEG_MIN_POINTS, LEG_INWARD_M = 0.06, (0.12, 0.3), 4, 
 TIP_MIN_POINTS = 2
 #: the ends of an arm tried, best first, for one that is a hand
 TIP_CANDIDATES = 20
+
+
+#: a hand is the free end of an arm: of the body's points 12 to 20 cm from it (beyond the hand,
+#: within a forearm's length), the directions point one way, up the forearm; from the middle of a
+#: forearm, a thigh or the torso they point every way. Below END_MIN_RESULTANT, the length of
+#: their mean unit direction (1: all one way, 0: evenly all round), the tracked point is taken
+#: for no hand. Measured on renders of dev-variation (seed 0): below 0.5 lie 1 % of the tracked
+#: frames within 15 cm of the true hand, 40 % of those in view more than 15 cm off and 19 % of
+#: those tracked while the hand was hidden.
+SHELL_M, SHELL_MIN_POINTS, END_MIN_RESULTANT = (0.12, 0.20), 5, 0.5
+
+
+def shell_resultant(pts: np.ndarray, p: np.ndarray, shell_m: tuple[float, float] = SHELL_M) -> float | None:
+    """The length of the mean unit direction from ``p`` to the points (robot frame, m) between
+    ``shell_m`` from it: near 1 where they all lie one way, near 0 where they surround it;
+    None with fewer than SHELL_MIN_POINTS there."""
+    d = np.linalg.norm(pts - p, axis=1)
+    near = (d > shell_m[0]) & (d < shell_m[1])
+    if near.sum() < SHELL_MIN_POINTS:
+        return None
+    return float(np.linalg.norm(((pts[near] - p) / d[near, None]).mean(axis=0)))
 
 
 def _on_leg(pts: np.ndarray, p: np.ndarray, axis: np.ndarray) -> bool:

@@ -223,6 +223,15 @@ class HandTracker:
             return self._restart(frame, started, found, "reanchored", "re-anchoring failed")
         velocity = (est.position - self._prev) / dt
         self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, velocity
+        why = self.initializer.inside_surface(est.position, self._body)
+        if why:
+            # slid up the forearm or onto a thigh: the end of an arm, if the body has one, is the
+            # hand; else the track goes on, not vouched for, to run back out to the hand
+            self._since_anchor = 0
+            found = self.initializer.reanchor(frame, self._body)
+            if found is not None and np.linalg.norm(found - est.position) > self.reanchor_m:
+                return self._restart(frame, started, found, "reanchored", "re-anchoring failed")
+            return self._observe(frame, TrackStatus.HIDDEN, started, est=est, velocity=velocity, reason=why)
         return self._observe(frame, TrackStatus.TRACKING, started, est=est, velocity=velocity)
 
     def _leaving_view(self, frame: Frame, position: np.ndarray) -> str:
