@@ -356,6 +356,10 @@ def test_a_hidden_track_is_drawn_apart_in_the_rrd(tmp_path):
     assert drawn["/world/hand/position"] == {k for k, s in statuses.items() if s is not TrackStatus.HIDDEN}
     _, lanes = column(chunks["/states/tracker"], "StateChange:state")
     assert ["hidden"] in lanes
+    # the event log says why, once as the hidden stretch starts
+    _, texts = column(chunks["/events"], "TextLog:text")
+    said = [t[0] for t in texts if t and ": hidden (" in t[0]]
+    assert said == [f"frame {min(hidden)}: hidden (the hand runs into the image's edge: part of it, or all, is out of view)"]
 
 
 def test_a_hidden_track_and_an_abandoned_reach_show_as_such():

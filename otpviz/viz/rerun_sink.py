@@ -469,6 +469,9 @@ class RerunSink:
                           rr.TextLogLevel.WARN if e == "track_lost" else rr.TextLogLevel.INFO))
         if obs.status is TrackStatus.LOST and not obs.events:
             lines.append((f"frame {obs.frame_number}: lost ({obs.reason})", rr.TextLogLevel.WARN))
+        if obs.status is TrackStatus.HIDDEN and self._states.get("tracker") != "hidden":
+            # a hidden stretch has more than one cause (the image's edge, a surface): say which
+            lines.append((f"frame {obs.frame_number}: hidden ({obs.reason})", rr.TextLogLevel.INFO))
         for name, step in sf.steps.items():  # every step is this frame's: held ones carry no events
             for e in step.events:
                 lines.append((f"frame {obs.frame_number} [{name}]: {describe_event(e, step)}", rr.TextLogLevel.INFO))
