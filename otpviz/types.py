@@ -37,6 +37,7 @@ class Event(str, Enum):
     END_TIME = "end:t_f"  # t_c reached t_f
     END_AWAY = "end:away"  # the hand moves away from the robot
     ABANDONED = "abandoned"  # a reach came to its end far from the robot: not the transfer, back to waiting for one
+    WITHDRAWN = "withdrawn"  # the person went back out of the start distance: no prediction until they come again
     HESITATED = "hesitated"  # the approach stalled or stepped back (or never began): learned's hesitant models
     HESITATION_OVER = "hesitation over"  # no stall or step back for a while: learned's walk-by models again
 

@@ -82,6 +82,30 @@ def test_end_timing_counts_ends_on_time_early_late_and_never():
     assert timing["lag_median_s"] == pytest.approx(0.1)
 
 
+def test_a_withdrawn_prediction_is_not_scored_the_one_started_after_it_is():
+    """Outputs 0.5 m off on frames 1-3, withdrawn (no output) on 4-5, then a new prediction from
+    frame 6, 0.05 m off, ending at 8: the coarse box, the convergence and the end are the new
+    one's, from its own t_0; the motion counts as withdrawn. A prediction withdrawn and never
+    started again is scored up to its last output."""
+    t = np.arange(10) / 10
+    ref = np.zeros(3)
+    out = {1: 0.5, 2: 0.5, 3: 0.5, 6: 0.05, 7: 0.05, 8: 0.05, 9: 0.05}
+    steps = [PredictionStep(t=x, phase=Phase.IDLE) if k not in out else PredictionStep(
+        t=x, phase=Phase.ENDED if k >= 8 else Phase.FIXATION, integrated=np.array([out[k], 0.0, 0.0]),
+        t0=0.1 if k < 4 else 0.6) for k, x in enumerate(t)]
+    trace = Trace.from_steps(steps)
+    assert (trace.first, trace.end, trace.t0, trace.restarts, trace.ended) == (6, 8, 0.6, 1, True)
+    s = score_motion("m", "c", trace, ref, transfer_time=0.8)
+    assert s.in_coarse and s.convergence[0.10] == 0.0 and s.end_inside(0.10)
+    assert s.lead[0.2] == {0.10: True, 0.15: True}  # 0.6: the new prediction's first frame
+    assert score_motion("m", "c", trace, ref, transfer_time=0.9).lead[0.5] == {0.10: False, 0.15: False}  # 0.4: none
+    gone = Trace.from_steps(steps[:6])  # withdrawn at 4, never again
+    assert (gone.first, gone.end, gone.restarts, gone.ended) == (1, 3, 0, False)
+    assert not score_motion("m", "c", gone, ref, transfer_time=0.8).in_coarse
+    again = summarize([s, score_motion("m", "c", gone, ref, 0.8)])
+    assert again["end_timing"]["withdrawn"] == 0.5 and again["coarse_box"]["all"] == 0.5
+
+
 def test_no_prediction_counts_as_miss_and_never_converged():
     t = np.arange(5) / 10
     trace = Trace.from_steps([PredictionStep(t=x, phase=Phase.IDLE) for x in t])

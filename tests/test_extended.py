@@ -274,6 +274,50 @@ def test_a_reach_stopped_short_far_from_the_robot_is_abandoned_and_the_next_one_
     assert after.phase is not Phase.ENDED and after.dynamic is None
 
 
+def _coming_again(hand_seen_going=True):
+    """A person who comes within 1.7 m of the robot, goes back out to 2.6 m and comes again,
+    reaching on the fly 1.0 m from the robot at 6.1 s; the hand, 15 cm to their right and 30 cm
+    below the chest, is not seen on the way out if ``hand_seen_going`` is False."""
+    from otpviz.evaluation.datasets import Motion
+
+    t = np.arange(0.0, 6.5, 1.0 / 30.0)
+    robot = np.array([0.0, 0.0, 1.13])
+    y = np.interp(t, [0.0, 1.0, 2.0, 3.5, 4.5, 6.5], [2.3, 1.7, 1.7, 2.6, 2.6, 0.6])
+    chest = np.column_stack([np.full_like(t, 0.3), y, np.full_like(t, 1.25)])
+    hand = chest + [0.15, -0.15, -0.3]
+    if not hand_seen_going:
+        hand[(t > 2.0) & (t < 4.5)] = np.nan
+    k = int(np.searchsorted(t, 6.1))
+    return Motion("coming again", t, hand, robot, chest[0], hand[k], float(t[k]), chest=chest)
+
+
+@BOTH
+@pytest.mark.parametrize("hand_seen_going", [True, False])
+def test_a_person_who_goes_away_has_the_prediction_withdrawn_and_a_new_one_on_coming_again(cfg, hand_seen_going):
+    """The prediction starts within start_distance_m (2 m), is withdrawn (WITHDRAWN, no output)
+    once the chest is past withdraw_distance_m (2.2 m) on the way out, whether the hand is seen
+    then or not, and starts again (INTENT) within 2 m on the way back: one start and one
+    withdrawal each, at the distances they name; the scored prediction is the second one."""
+    from otpviz.evaluation.metrics import Trace
+    from otpviz.types import Event
+
+    m = _coming_again(hand_seen_going)
+    pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
+    seen = np.isfinite(m.hand).all(axis=1)
+    steps = [pred.update(float(t), m.hand[k], m.chest[k]) if seen[k] else pred.coast(float(t), m.chest[k])
+             for k, t in enumerate(m.t)]
+    distance = np.hypot(*(m.chest[:, :2] - m.robot_position[:2]).T)
+    starts = [k for k, s in enumerate(steps) if Event.INTENT in s.events]
+    withdrawn = [k for k, s in enumerate(steps) if Event.WITHDRAWN in s.events]
+    assert len(starts) == 2 and len(withdrawn) == 1, (starts, withdrawn)
+    assert starts[0] < withdrawn[0] < starts[1]
+    assert distance[starts[0]] < 2.0 <= distance[starts[0] - 1] and distance[starts[1]] < 2.0 <= distance[starts[1] - 1]
+    assert distance[withdrawn[0]] > 2.2 >= distance[withdrawn[0] - 1]
+    assert all(s.integrated is None and s.phase is Phase.IDLE for s in steps[withdrawn[0]:starts[1]])
+    trace = Trace.from_steps(steps)
+    assert trace.first == starts[1] and trace.restarts == 1
+
+
 @BOTH
 def test_a_person_seen_while_the_hand_is_not_is_still_followed(cfg):
     """The hand out of sight while the walker comes on (the predictor coasts, the chest is

@@ -103,7 +103,8 @@ def test_other_weights_can_be_named_on_the_command_line(tmp_path):
 def test_eval_says_how_many_scores_are_on_motions_the_model_was_fitted_on(dev_set, tmp_path):
     """learned's networks and extended's linear prior were fitted on dev 0-249: scored on two of
     those and one held-out motion, eval counts 2 for both, in its table and its JSON; the
-    paper's configurations fit nothing. Other weights list only what their provenance lists."""
+    paper's configurations fit nothing; learned's hesitant models also saw dev-variation's 49,
+    extended's prior did not. Other weights list only what their provenance lists."""
     from otpviz.evaluation.datasets import find_motion_files, load_motion
     from otpviz.evaluation.report import format_table
     from otpviz.evaluation.runner import evaluate
@@ -115,6 +116,10 @@ def test_eval_says_how_many_scores_are_on_motions_the_model_was_fitted_on(dev_se
     assert result.n_motions == 3 and result.trained_on == {"learned": 2, "extended": 2}
     assert result.to_json()["trained_on"] == {"learned": 2, "extended": 2}
     assert "learned, extended: fitted on 2 of these 3 (by name), so their figures are optimistic" in format_table(result)
+    # learned's hesitant models also saw dev-variation; extended's linear prior did not
+    hesitant = set(provenance()["hesitant_motions"])
+    assert len(hesitant) == 49 and hesitant <= trained_motions(CONFIGS["learned"])
+    assert not hesitant & trained_motions(CONFIGS["extended"])
     other = tmp_path / "w.npz"
     load_mlp(LEARNED_WEIGHTS).save(other, {"trained_motions": ["motion_normal_260"]}, None, None)
     cfg = resolve_configs([f"learned:weights_file={other}"])[0]

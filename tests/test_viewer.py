@@ -376,6 +376,9 @@ def test_a_hidden_track_and_an_abandoned_reach_show_as_such():
     abandoned = PredictionStep(t=2.0, phase=Phase.FIXATION, events=(Event.ABANDONED,))
     assert predictor_state(abandoned, "after the peak") == "intent detected"
     assert "far from the robot" in describe_event(Event.ABANDONED, abandoned)
+    withdrawn = PredictionStep(t=3.0, phase=Phase.IDLE, events=(Event.WITHDRAWN,))
+    assert predictor_state(withdrawn, "intent detected") == "waiting"
+    assert "went back out of the start distance" in describe_event(Event.WITHDRAWN, withdrawn)
 
 
 def test_export_of_a_time_window_with_thinned_heavy_streams(tmp_path, otpviz):

@@ -30,20 +30,25 @@ class Trace:
 
     t: np.ndarray  # (N,) s
     integrated: np.ndarray  # (N, 3) m, NaN where no prediction is in force
-    t0: float | None  # detected reach onset
-    first: int | None  # index of the first output
-    end: int | None  # index of the last step before the prediction ended (or the last frame)
+    t0: float | None  # detected intent of the scored prediction
+    first: int | None  # index of the scored prediction's first output
+    end: int | None  # index of its step that ended it (or of its last output)
     #: (N, 3) m, the 90 % region's half-axes (PredictionStep.spread); None from predictors without
     spread: np.ndarray | None = None
     ended: bool = False  # whether the prediction ended (at ``end``) before the motion did
+    restarts: int = 0  # predictions withdrawn before this one started
 
     @classmethod
     def from_steps(cls, steps: list[PredictionStep]) -> Trace:
+        """The outputs of ``steps``; the prediction scored is the last one started: a predictor
+        that withdraws its prediction (back to no output, the person went away) and starts again
+        is scored on the prediction that runs into the transfer, from its own t_0."""
         t = np.array([s.t for s in steps], dtype=float)
         integrated = np.full((len(steps), 3), np.nan)
         spread = None
         first = end = None
         t0 = None
+        restarts = 0
         for k, s in enumerate(steps):
             if s.integrated is None:
                 continue
@@ -52,14 +57,16 @@ class Trace:
                 if spread is None:
                     spread = np.full((len(steps), 3), np.nan)
                 spread[k] = s.spread
-            if first is None:
+            if first is None or (end is None and steps[k - 1].integrated is None):
+                restarts += first is not None
                 first, t0 = k, s.t0
             if end is None and s.phase is Phase.ENDED:
                 end = k
         ended = end is not None
         if first is not None and end is None:
-            end = len(steps) - 1
-        return cls(t=t, integrated=integrated, t0=t0, first=first, end=end, spread=spread, ended=ended)
+            end = max(k for k in range(first, len(steps)) if steps[k].integrated is not None)
+        return cls(t=t, integrated=integrated, t0=t0, first=first, end=end, spread=spread, ended=ended,
+                   restarts=restarts)
 
     def spread_hits(self, reference_otp: np.ndarray) -> tuple[int, int]:
         """(frames whose 90 % region holds the reference, frames with a region), from the first
@@ -217,6 +224,8 @@ def summarize(scores: list[MotionScore]) -> dict:
         "late": _frac(lag is not None and lag > END_ON_TIME_S + _EPS_S for lag in lags),
         "never": _frac(lag is None for lag in lags),
         "lag_median_s": float(np.median(ended)) if ended else None,
+        # scored from a later start: the person went away after the prediction began
+        "withdrawn": _frac(s.trace is not None and s.trace.restarts > 0 for s in scores),
     }
     inside, frames = (sum(s.spread_hits[i] for s in scores) for i in (0, 1))
     # of all frames of all motions: how often the predicted 90 % region held the reference
@@ -238,6 +247,7 @@ def motion_record(score: MotionScore) -> dict:
         "config": score.config,
         "t0": None if score.t0 is None else round(score.t0, 4),
         "end_lag_s": None if score.end_lag_s is None else round(score.end_lag_s, 4),
+        "withdrawn": 0 if score.trace is None else score.trace.restarts,
         "end_error": vec(score.end_error),
         "in_coarse": score.in_coarse,
         "convergence_10cm": frac(score.convergence[0.10]),

@@ -23,7 +23,8 @@ def format_table(result: EvalResult) -> str:
         "convergence median: % of the movement (never = 100)."
     )
     lines += [f"when the prediction ended (% of motions: within {END_ON_TIME_S:g} s of the transfer, earlier, later, never; "
-              "the median of end - transfer)", *_timing_rows(summary, width)]
+              "the median of end - transfer; withdrawn: an earlier prediction was withdrawn as the person went away, the "
+              "scored one started after it)", *_timing_rows(summary, width)]
     for folder, group in result.by_folder().items():  # walk-by and hesitant motions apart, where both are here
         part = group.to_json()["configs"]
         lines += ["", f"{folder}: {group.n_motions} of them", *_config_table(part, width), *_timing_rows(part, width)]
@@ -57,12 +58,12 @@ def _config_table(summary: dict, width: int) -> list[str]:
 
 
 def _timing_rows(summary: dict, width: int) -> list[str]:
-    lines = [f"  {'config':{width}}  on time  early  late  never  median"]
+    lines = [f"  {'config':{width}}  on time  early  late  never  median  withdrawn"]
     for name, s in summary.items():
         et = s["end_timing"]
         lag = "-" if et["lag_median_s"] is None else f"{et['lag_median_s']:+.2f} s"
         lines.append(f"  {name:{width}}  {_pct(et['on_time']):>7}  {_pct(et['early']):>5}  {_pct(et['late']):>4}"
-                     f"  {_pct(et['never']):>5}  {lag:>6}")
+                     f"  {_pct(et['never']):>5}  {lag:>6}  {_pct(et['withdrawn']):>9}")
     return lines
 
 
@@ -157,15 +158,17 @@ def config_markdown(result: EvalResult) -> list[str]:
     """One Markdown table row per configuration of ``result`` (its pooled figures)."""
     pct = lambda v: _pct(v).strip()  # noqa: E731
     lines = ["| config | coarse box | end 10 / 15 cm | 0.2 s before 10 / 15 cm | 0.5 s before 10 / 15 cm "
-             "| converged into 15 cm | ended on time / early / late / never | 90 % region holds the OTP | fitted on |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| converged into 15 cm | ended on time / early / late / never | withdrawn and started again "
+             "| 90 % region holds the OTP | fitted on |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in result.to_json()["configs"].items():
         lead, et = s["lead"], s["end_timing"]
         region = "" if s["spread_coverage_90"] is None else f"{100 * s['spread_coverage_90']:.1f} % of frames"
         lines.append(f"| `{name}` | {pct(s['coarse_box']['all'])} | {pct(s['end_10cm'])} / {pct(s['end_15cm'])} "
                      f"| {pct(lead['0.2']['in_10cm'])} / {pct(lead['0.2']['in_15cm'])} "
                      f"| {pct(lead['0.5']['in_10cm'])} / {pct(lead['0.5']['in_15cm'])} | {pct(s['convergence_15cm_median'])} "
-                     f"| {pct(et['on_time'])} / {pct(et['early'])} / {pct(et['late'])} / {pct(et['never'])} | {region} "
+                     f"| {pct(et['on_time'])} / {pct(et['early'])} / {pct(et['late'])} / {pct(et['never'])} "
+                     f"| {pct(et['withdrawn'])} | {region} "
                      f"| {result.trained_on.get(name, 0) or ''} |")
     return lines
 

@@ -155,18 +155,19 @@ def make_predictor(config, robot_position, human_position):
 def trained_motions(config) -> frozenset[str]:
     """The motions, by name, whose files fitted this configuration: scores on them are optimistic.
     ``learned``'s weights list theirs in their provenance; ``extended``'s linear prior (half of
-    ``learned``'s) was fitted on the same dev motions 0-249 (scripts/fit_extended.py); the paper's
-    configurations fit nothing."""
-    files: set[Path] = set()
+    ``learned``'s walk-by prior) was fitted on the walk-by ones of the shipped weights' (dev motions
+    0-249, scripts/fit_extended.py), not on the hesitant motions only ``learned``'s hesitant models
+    saw; the paper's configurations fit nothing."""
+    names: set[str] = set()
     if isinstance(config, LearnedConfig):
-        files.add(Path(config.weights_file).resolve() if config.weights_file else LEARNED_WEIGHTS.resolve())
+        names.update(_listed_motions(Path(config.weights_file).resolve() if config.weights_file else LEARNED_WEIGHTS))
     if isinstance(config, ExtendedConfig) and config.walking_weights == ExtendedConfig().walking_weights:  # learned too
-        files.add(LEARNED_WEIGHTS.resolve())
-    return frozenset(name for f in files for name in _listed_motions(f))  # each file read once
+        names.update(set(_listed_motions(LEARNED_WEIGHTS)) - set(_listed_motions(LEARNED_WEIGHTS, "hesitant_motions")))
+    return frozenset(names)
 
 
-def _listed_motions(weights: Path) -> list[str]:
+def _listed_motions(weights: Path, key: str = "trained_motions") -> tuple[str, ...]:
     try:
-        return list(provenance(weights).get("trained_motions", ()))
+        return tuple(provenance(weights).get(key, ()))
     except (KeyError, ValueError, OSError):  # weights without a provenance list nothing
-        return []
+        return ()

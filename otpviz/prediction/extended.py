@@ -89,6 +89,10 @@ class ExtendedConfig:
     min_approach_mps: float = 0.2  # below this the person is treated as standing ...
     walking_window_s: float = 0.3  # ... measured over this span
     start_distance_m: float = 2.0  # predictions, and standing reaches, start when the chest is this close
+    #: a prediction is withdrawn when the chest goes back out this far (a hesitant person walking
+    #: away calls the handover off; a new approach starts a new prediction). Past the start
+    #: distance by more than the tracked chest's sway and drift (a few cm)
+    withdraw_distance_m: float = 2.2
     # the end of a walking person's reach, all while the hand is within end_near_robot_m of the robot:
     end_near_robot_m: float = 1.1
     end_fast_mps: float = 0.8  # the hand closed in on the predicted point faster than this ...
@@ -106,6 +110,9 @@ class ExtendedConfig:
             "peak_drop_ratio": (0.0 < self.peak_drop_ratio < 1.0, "in (0, 1)"),
             "walking_weights": (np.shape(self.walking_weights) == (14, 3) and np.isfinite(self.walking_weights).all(),
                                 "14 x 3 finite numbers"),
+            "start_distance_m": (0.0 < self.start_distance_m <= 20.0, "in (0, 20] m"),
+            "withdraw_distance_m": (self.start_distance_m < self.withdraw_distance_m <= 100.0,
+                                    "in (start_distance_m, 100] m"),
             "end_near_robot_m": (0.0 < self.end_near_robot_m <= 5.0, "in (0, 5] m"),
             "end_fast_mps": (0.0 < self.end_fast_mps <= 10.0, "in (0, 10] m/s"),
             "end_closing_mps": (0.0 <= self.end_closing_mps < self.end_fast_mps, "in [0, end_fast_mps) m/s"),
@@ -213,10 +220,14 @@ class ExtendedPredictor:
         speed_rel = float(np.linalg.norm(v_rel))
         walking = self._approach(c, self.recent_body.velocity()) >= self.config.min_approach_mps
         events: list[Event] = []
-        near = float(np.linalg.norm(c[:2] - self.robot[:2])) < self.config.start_distance_m
+        distance = self._to_robot(c)[1]
+        near = distance < self.config.start_distance_m
         if self.started is None and near:
             self.started = t
             events.append(Event.INTENT)
+        elif self.started is not None and distance > self.config.withdraw_distance_m:
+            self._withdraw()
+            events.append(Event.WITHDRAWN)
         if walking:
             prior, weight, dynamic, integrated = self._walking_step(hand, c, v_c, events)
         else:
@@ -225,7 +236,7 @@ class ExtendedPredictor:
         if self.phase is not Phase.ENDED:
             self.phase = Phase.BLENDING if self.t0 is not None else Phase.FIXATION
         if self.started is None:
-            self.last = PredictionStep(t=t, phase=Phase.IDLE, speed_mps=speed_rel)
+            self.last = PredictionStep(t=t, phase=Phase.IDLE, speed_mps=speed_rel, events=tuple(events))
             return self.last
         self.last = PredictionStep(
             t=t, phase=self.phase, static=prior, dynamic=dynamic, integrated=integrated, weight=weight,
@@ -245,9 +256,15 @@ class ExtendedPredictor:
         A standing person's reach past its speed peak still ends at t_f, at its last dynamic
         estimate, if the hand was last seen near the robot: a hand lost in the final approach has
         mostly gone out of view beside the robot, where it hands over. Farther out the reach is
-        held, not abandoned: nothing says it stopped short."""
+        held, not abandoned: nothing says it stopped short. A chest gone back out past
+        ``withdraw_distance_m`` withdraws the prediction, as on a frame with the hand seen."""
         if self.phase is not Phase.ENDED:
             self._add_chest(t, self._chest(body_position))
+            c = self.body.last
+            if self.started is not None and c is not None and self._to_robot(c)[1] > self.config.withdraw_distance_m:
+                self._withdraw()
+                self.last = PredictionStep(t=t, phase=Phase.IDLE, events=(Event.WITHDRAWN,))
+                return self.last
         step = held_step(self.last, t)
         if (self.phase is Phase.ENDED or self.t0 is None or not self.peak_done or t < self.tf
                 or self.last.dynamic is None or not self._near_robot(self.hand.last)):
@@ -379,6 +396,12 @@ class ExtendedPredictor:
         self.t0 = self.x0_rel = self.reach_chest = self.tf = None
         self.peak_done, self.onset_run, self.max_speed = False, 0, 0.0
 
+    def _withdraw(self) -> None:
+        """The person went back out past ``withdraw_distance_m``: no prediction until they come
+        within ``start_distance_m`` again (the tracks and what they learnt of the person stay)."""
+        self._abandon_reach()
+        self.started, self.phase = None, Phase.IDLE
+
     # -- pieces ------------------------------------------------------------------------------
 
     def _frame(self, chest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -411,9 +434,9 @@ class ExtendedPredictor:
         reached = fastest > cfg.end_fast_mps
         return stopped or (reached and float(v[:2] @ to_robot) / near < cfg.end_leave_mps)
 
-    def _to_robot(self, hand: np.ndarray) -> tuple[np.ndarray, float]:
-        """The horizontal offset from ``hand`` (robot frame, m) to the robot, and its length (m)."""
-        to_robot = self.robot[:2] - hand[:2]
+    def _to_robot(self, point: np.ndarray) -> tuple[np.ndarray, float]:
+        """The horizontal offset from ``point`` (robot frame, m) to the robot, and its length (m)."""
+        to_robot = self.robot[:2] - point[:2]
         return to_robot, float(np.linalg.norm(to_robot))
 
     def _near_robot(self, hand: np.ndarray) -> bool:

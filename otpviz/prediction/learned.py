@@ -501,6 +501,10 @@ class LearnedPredictor(ExtendedPredictor):
         self.last = replace(step, phase=Phase.ENDED, events=(Event.END_TIME,), time_to_transfer_s=left)
         return self.last
 
+    def _withdraw(self) -> None:
+        super()._withdraw()
+        self._ttt = None  # no count down to a transfer while no prediction stands
+
     def _time_to_transfer(self) -> float | None:
         return self._ttt
 

@@ -316,9 +316,11 @@ def provenance(data: TrainingData, settings: FitSettings, spread: SpreadModel, c
                         f"{samples.CHEST_DRIFT_M} m (correlation {samples.CHEST_DRIFT_S} s) and noise {samples.CHEST_NOISE_M} m, "
                         f"{samples.LOST_SHARE:.0%} of frames dropped" + renders,
         "figures_with": f"learned as configured (mlp_share {LearnedConfig().mlp_share}, end_ttt_s {LearnedConfig().end_ttt_s}, "
-                        f"max_prior_speed_mps {LearnedConfig().max_prior_speed_mps})",
+                        f"max_prior_speed_mps {LearnedConfig().max_prior_speed_mps}, withdraw_distance_m "
+                        f"{LearnedConfig().withdraw_distance_m})",
         "features": list(FEATURE_NAMES),
         "trained_motions": sorted(m.name for m in data.train),  # otpviz eval says when it scores one of these
+        "hesitant_motions": sorted(data.hesitant),  # of those, the ones only the hesitant models saw
         "held_out_motions": sorted(m.name for m in data.held_out),
         "spread": f"sigma per axis (rows walking, standing, ended, ensemble gain) = {np.round(spread.sigma_m, 4).tolist()} m, "
                   f"90 % region = {spread.scale_90:.3f} sigma; fitted on the cross-validated predictions",

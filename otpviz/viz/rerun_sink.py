@@ -685,6 +685,9 @@ def describe_event(e: Event, step) -> str:
         return "end of prediction: t_f reached"
     if e is Event.ABANDONED:
         return "reach abandoned: it came to its end far from the robot (a pause, a step back); the prediction goes on"
+    if e is Event.WITHDRAWN:
+        return ("prediction withdrawn: the person went back out of the start distance; a new approach starts a new "
+                "prediction")
     if e is Event.HESITATED:
         return ("the approach hesitated (a stall or a step back), or the person has stood since first seen: the prior now "
                 "comes from the models trained on hesitant people")
