@@ -15,6 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DEV_SET = ROOT.parent / "shared" / "datasets" / "dynamic-handover" / "dev"
+VARIATION_SET = DEV_SET.with_name("dev-variation")
 BUNDLED = ROOT / "recordings" / "standing_handover.db3"
 ENV = dict(os.environ, CI="1", PYTHONFAULTHANDLER="1")  # no analytics; a crash prints where it happened
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # test helpers (rosbag1_writer)
@@ -25,6 +26,14 @@ def dev_set() -> Path:
     if not (DEV_SET / "motion_normal_0.csv").exists():
         pytest.skip(f"dev dataset not found at {DEV_SET}")
     return DEV_SET
+
+
+@pytest.fixture(scope="session")
+def variation_set() -> Path:
+    """dev-variation: hesitant and re-approaching people."""
+    if not (VARIATION_SET / "motion_variation_4_skeleton.npz").exists():
+        pytest.skip(f"dev-variation dataset not found at {VARIATION_SET}")
+    return VARIATION_SET
 
 
 def _otpviz(*args, cwd=None, timeout=600, env=None):

@@ -312,6 +312,28 @@ def test_phases_are_state_timelines(export_rrd):
     assert lane("/states/body")[0][0] == "tracked"
 
 
+def test_a_person_who_walks_away_and_back_has_the_prediction_withdrawn_in_the_rrd(variation_set, tmp_path, otpviz):
+    """motion_variation_4 rendered and exported: the person starts 1.6 m from the robot, walks back
+    out to 3 m and comes again. learned's lane goes intent detected -> waiting -> intent detected
+    -> ended; the event log says "withdrawn" once, at the frame the lane turns to waiting; no
+    integrated OTP is drawn from there until the new intent, and one is on every other frame from
+    the first intent to the end."""
+    rec, out = tmp_path / "away.db3", tmp_path / "away.rrd"
+    assert otpviz("synth", "--motion", variation_set / "motion_variation_4_skeleton.npz", "-o", rec).returncode == 0
+    proc = otpviz("export", rec, "-o", out, "-c", "learned")
+    assert proc.returncode == 0, proc.stderr
+    chunks = chunks_by_path(out)
+    frames, states = column(chunks["/states/predictor/learned"], "StateChange:state")
+    lane = [(int(f), s[0]) for f, s in zip(frames, states)]
+    assert [s for _, s in lane] == ["intent detected", "waiting", "intent detected", "ended"], lane
+    away, back = lane[1][0], lane[2][0]
+    withdrawn = [e[0] for e in column(chunks["/events"], "TextLog:text")[1] if "[learned]: prediction withdrawn" in e[0]]
+    assert len(withdrawn) == 1 and withdrawn[0].startswith(f"frame {away} [learned]")
+    f, points = column(chunks["/world/otp/learned/integrated"], "Points3D:positions")
+    drawn = {int(k) for k, p in zip(f, points) if p}
+    assert not drawn & set(range(away, back)) and set(range(lane[0][0], away)) | set(range(back, int(max(f)) + 1)) <= drawn
+
+
 def test_a_hidden_track_is_drawn_apart_in_the_rrd(tmp_path):
     """A hand leaving the view at the image's right edge, tracked into an .rrd and read back: the
     frames the tracker says hidden have their position at world/hand/hidden (grey) and none at
