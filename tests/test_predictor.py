@@ -275,7 +275,8 @@ def test_config_overrides_are_named_like_that_and_checked():
                          ("paper:interaction_margin_m=0.4/0.1/9", r"each in \[0, 5\] m"),
                          ("extended:end_closing_mps=3", r"end_closing_mps=3 must be in \[0, end_fast_mps\)"),
                          ("extended:onset_frames=0", "onset_frames=0 must be in 1..100"),
-                         ("learned:withdraw_distance_m=1.5", r"withdraw_distance_m=1.5 must be in \(start_distance_m, 100\] m")):
+                         ("learned:withdraw_distance_m=1.5", r"withdraw_distance_m=1.5 must be in \(start_distance_m = 2, 100\] m"),
+                         ("extended:start_distance_m=2.5", r"withdraw_distance_m=2.2 must be in \(start_distance_m = 2.5, 100\] m")):
         with pytest.raises(UnknownConfigError, match=message):
             resolve_configs([bad])
 

@@ -112,7 +112,7 @@ class ExtendedConfig:
                                 "14 x 3 finite numbers"),
             "start_distance_m": (0.0 < self.start_distance_m <= 20.0, "in (0, 20] m"),
             "withdraw_distance_m": (self.start_distance_m < self.withdraw_distance_m <= 100.0,
-                                    "in (start_distance_m, 100] m"),
+                                    f"in (start_distance_m = {self.start_distance_m:g}, 100] m"),
             "end_near_robot_m": (0.0 < self.end_near_robot_m <= 5.0, "in (0, 5] m"),
             "end_fast_mps": (0.0 < self.end_fast_mps <= 10.0, "in (0, 10] m/s"),
             "end_closing_mps": (0.0 <= self.end_closing_mps < self.end_fast_mps, "in [0, end_fast_mps) m/s"),
