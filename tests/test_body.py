@@ -194,7 +194,7 @@ def test_a_hand_hanging_beside_a_walking_person_stays_tracked():
 
 def test_a_person_walking_in_from_the_edge_of_the_view():
     """Out of view, and then with the torso cut by the image's edge: no body and no hand (LOST,
-    never a guess); once the torso is in view, the chest is tracked and the hand found."""
+    never a guess); once the torso is in view, the chest is tracked and the hand found at once."""
     xs = np.linspace(2.6, 0.4, 30)
     poses = [standing(x=x, y=1.8, facing=(-1.0, -0.4)) for x in xs]
     out = track(poses)
@@ -202,9 +202,11 @@ def test_a_person_walking_in_from_the_edge_of_the_view():
     assert first_in > 10 and all(obs.status is TrackStatus.LOST for _, obs in out[:first_in])
     for k in range(first_in, len(out)):
         assert np.linalg.norm(out[k][0].chest - poses[k][B.CHEST]) < 0.08
-    # within two frames of the torso coming into view the hand is found
-    assert min(np.linalg.norm(out[k][1].position_robot - hand_center(poses[k]))
-               for k in (first_in, first_in + 1) if out[k][1].position_robot is not None) < 0.05
+    # the hand is found as the torso comes into view, and not first something else 0.37 m off
+    # (the other hand, on its own side of the chest) as it was before
+    for k in (first_in, first_in + 1):
+        found = out[k][1].position_robot
+        assert found is not None and np.linalg.norm(found - hand_center(poses[k])) < 0.07
 
 
 def test_a_person_who_stops_with_the_torso_cut_by_the_edge_stays_where_they_stopped():
@@ -327,6 +329,22 @@ def test_a_re_anchor_never_takes_the_other_hand_swinging_forwards():
     init = DepthInitializer(MOUNT)
     assert init._arm_score(body, left_hand, "right")[0][0]
     assert not init._arm_score(body, left_hand, "right", across=False)[0][0]
+
+
+def test_a_hand_found_lies_on_its_own_side_of_the_chest_and_a_tracked_one_within_the_slack():
+    """The other hand swinging forwards below the chest, 4 cm to the left of the chest across the
+    heading: never found as the right hand, though a right hand tracked there stays plausible
+    (every limit widened by the 5 cm slack); 2 cm to the right it is found."""
+    from otpviz.tracking.body import BodyEstimate
+
+    chest = np.array([0.0, 1.6, 1.25])
+    body = BodyEstimate(t=0.0, status=BodyStatus.TRACKED, chest=chest, heading=np.array([0.0, -1.0]),
+                        right_shoulder=chest + [-0.17, 0.0, 0.16], left_shoulder=chest + [0.17, 0.0, 0.16])
+    init = DepthInitializer(MOUNT)  # the person's right is robot -x here
+    left_of_chest, right_of_chest = (chest + [0.04, -0.3, -0.4])[None], (chest + [-0.02, -0.3, -0.4])[None]
+    assert not init._arm_score(body, left_of_chest, "right")[0][0]
+    assert init._arm_score(body, left_of_chest, "right", init.slack_m)[0][0]
+    assert init._arm_score(body, right_of_chest, "right")[0][0]
 
 
 def test_a_re_anchor_never_pulls_a_reaching_hand_down_onto_a_knee():

@@ -2,6 +2,7 @@
 trips through motion files."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -85,8 +86,8 @@ def test_end_timing_counts_ends_on_time_early_late_and_never():
 def test_a_withdrawn_prediction_is_not_scored_the_one_started_after_it_is():
     """Outputs 0.5 m off on frames 1-3, withdrawn (no output) on 4-5, then a new prediction from
     frame 6, 0.05 m off, ending at 8: the coarse box, the convergence and the end are the new
-    one's, from its own t_0; the motion counts as withdrawn. A prediction withdrawn and never
-    started again is scored up to its last output."""
+    one's, from its own t_0, whether the first had ended or not; the motion counts as withdrawn.
+    A prediction withdrawn and never started again is scored up to its last output."""
     t = np.arange(10) / 10
     ref = np.zeros(3)
     out = {1: 0.5, 2: 0.5, 3: 0.5, 6: 0.05, 7: 0.05, 8: 0.05, 9: 0.05}
@@ -95,6 +96,9 @@ def test_a_withdrawn_prediction_is_not_scored_the_one_started_after_it_is():
         t0=0.1 if k < 4 else 0.6) for k, x in enumerate(t)]
     trace = Trace.from_steps(steps)
     assert (trace.first, trace.end, trace.t0, trace.restarts, trace.ended) == (6, 8, 0.6, 1, True)
+    # the same when the first prediction had ended (at 3) before it was withdrawn
+    ended_first = Trace.from_steps([replace(x, phase=Phase.ENDED) if k == 3 else x for k, x in enumerate(steps)])
+    assert (ended_first.first, ended_first.end, ended_first.t0, ended_first.restarts) == (6, 8, 0.6, 1)
     s = score_motion("m", "c", trace, ref, transfer_time=0.8)
     assert s.in_coarse and s.convergence[0.10] == 0.0 and s.end_inside(0.10)
     assert s.lead[0.2] == {0.10: True, 0.15: True}  # 0.6: the new prediction's first frame

@@ -319,6 +319,38 @@ def test_a_person_who_goes_away_has_the_prediction_withdrawn_and_a_new_one_on_co
 
 
 @BOTH
+@pytest.mark.parametrize("hand_seen_going", [True, False])
+def test_a_person_who_walks_away_after_a_reach_ended_has_it_withdrawn_and_a_new_one_on_coming_again(cfg, hand_seen_going):
+    """An exact minimum-jerk reach ends (END_TIME) at its stop; the person then walks back out to
+    2.6 m and comes again. The ended prediction is held until the chest is past 2.2 m, withdrawn
+    there (the hand seen on the way out or not), and a new one starts within 2 m. Ended, the
+    prediction used to be held for good: a hesitant person who stopped short and came again was
+    scored on the first stop."""
+    from otpviz.types import Event
+
+    m = exact_reach(duration_s=1.24)
+    t_out = np.arange(m.t[-1] + 1.0 / 30.0, m.t[-1] + 6.0, 1.0 / 30.0)
+    y = np.interp(t_out, t_out[0] + np.array([0.0, 0.5, 2.0, 3.0, 5.0]), [1.15, 1.15, 2.6, 2.6, 1.0])
+    chest_out = np.column_stack([np.zeros_like(t_out), y, np.full_like(t_out, 1.3)])
+    hand_out = chest_out + [0.2, -0.05, -0.35]
+    seen_out = np.ones(len(t_out), bool) if hand_seen_going else ~((t_out > t_out[0] + 0.5) & (t_out < t_out[0] + 3.0))
+    t, chest = np.concatenate([m.t, t_out]), np.concatenate([m.chest, chest_out])
+    hand, seen = np.concatenate([m.hand, hand_out]), np.concatenate([np.ones(len(m.t), bool), seen_out])
+    pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
+    steps = [pred.update(float(ti), hand[k], chest[k]) if seen[k] else pred.coast(float(ti), chest[k])
+             for k, ti in enumerate(t)]
+    events = {e: [k for k, s in enumerate(steps) if e in s.events]
+              for e in (Event.END_TIME, Event.WITHDRAWN, Event.INTENT)}
+    distance = np.hypot(*(chest[:, :2] - m.robot_position[:2]).T)
+    (ended,), (withdrawn,), starts = events[Event.END_TIME], events[Event.WITHDRAWN], events[Event.INTENT]
+    assert abs(t[ended] - m.transfer_time) <= 0.1 and ended < len(m.t)
+    assert all(s.phase is Phase.ENDED for s in steps[ended:withdrawn])
+    assert distance[withdrawn] > 2.2 >= distance[withdrawn - 1]
+    assert len(starts) == 2 and starts[1] > withdrawn and distance[starts[1]] < 2.0 <= distance[starts[1] - 1]
+    assert all(s.phase is Phase.IDLE and s.integrated is None for s in steps[withdrawn:starts[1]])
+
+
+@BOTH
 def test_a_person_seen_while_the_hand_is_not_is_still_followed(cfg):
     """The hand out of sight while the walker comes on (the predictor coasts, the chest is
     tracked), then the hand seen while the body is lost for a while (the torso cut off by the

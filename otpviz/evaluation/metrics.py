@@ -41,8 +41,8 @@ class Trace:
     @classmethod
     def from_steps(cls, steps: list[PredictionStep]) -> Trace:
         """The outputs of ``steps``; the prediction scored is the last one started: a predictor
-        that withdraws its prediction (back to no output, the person went away) and starts again
-        is scored on the prediction that runs into the transfer, from its own t_0."""
+        that withdraws its prediction, standing or ended (back to no output, the person went away),
+        and starts again is scored on the prediction that runs into the transfer, from its own t_0."""
         t = np.array([s.t for s in steps], dtype=float)
         integrated = np.full((len(steps), 3), np.nan)
         spread = None
@@ -57,9 +57,9 @@ class Trace:
                 if spread is None:
                     spread = np.full((len(steps), 3), np.nan)
                 spread[k] = s.spread
-            if first is None or (end is None and steps[k - 1].integrated is None):
+            if first is None or steps[k - 1].integrated is None:  # a prediction starts, ended ones before it or not
                 restarts += first is not None
-                first, t0 = k, s.t0
+                first, t0, end = k, s.t0, None
             if end is None and s.phase is Phase.ENDED:
                 end = k
         ended = end is not None

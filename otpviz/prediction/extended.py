@@ -213,10 +213,11 @@ class ExtendedPredictor:
     def update(self, t: float, hand_position, body_position=None) -> PredictionStep:
         t, hand = check_observation(t, hand_position, self.t_last)
         self.dt, self.t_last = (t - self.t_last if math.isfinite(self.t_last) else 0.0), t
-        if self.phase is Phase.ENDED:
-            self.last = held_step(self.last, t)
-            return self.last
         c, v_c, rel, v_rel = self._observe(t, hand, self._chest(body_position, hand))
+        if self.phase is Phase.ENDED:
+            # an ended prediction is held until the person goes away, as one that stands
+            self.last = self._withdrawn(t, c) or held_step(self.last, t)
+            return self.last
         speed_rel = float(np.linalg.norm(v_rel))
         walking = self._approach(c, self.recent_body.velocity()) >= self.config.min_approach_mps
         events: list[Event] = []
@@ -258,13 +259,10 @@ class ExtendedPredictor:
         mostly gone out of view beside the robot, where it hands over. Farther out the reach is
         held, not abandoned: nothing says it stopped short. A chest gone back out past
         ``withdraw_distance_m`` withdraws the prediction, as on a frame with the hand seen."""
-        if self.phase is not Phase.ENDED:
-            self._add_chest(t, self._chest(body_position))
-            c = self.body.last
-            if self.started is not None and c is not None and self._to_robot(c)[1] > self.config.withdraw_distance_m:
-                self._withdraw()
-                self.last = PredictionStep(t=t, phase=Phase.IDLE, events=(Event.WITHDRAWN,))
-                return self.last
+        self._add_chest(t, self._chest(body_position))
+        withdrawn = self._withdrawn(t, self.body.last)
+        if withdrawn is not None:
+            return withdrawn
         step = held_step(self.last, t)
         if (self.phase is Phase.ENDED or self.t0 is None or not self.peak_done or t < self.tf
                 or self.last.dynamic is None or not self._near_robot(self.hand.last)):
@@ -395,6 +393,17 @@ class ExtendedPredictor:
     def _abandon_reach(self) -> None:
         self.t0 = self.x0_rel = self.reach_chest = self.tf = None
         self.peak_done, self.onset_run, self.max_speed = False, 0, 0.0
+
+    def _withdrawn(self, t: float, chest: np.ndarray | None) -> PredictionStep | None:
+        """The step withdrawing the prediction, standing or ended, if the chest has gone back out
+        past ``withdraw_distance_m``; else None. A person who walks away after a reach ended (a
+        hesitant one who stopped short, or one who handed over and left) is no longer handing
+        over there; a new approach starts a new prediction."""
+        if self.started is None or chest is None or self._to_robot(chest)[1] <= self.config.withdraw_distance_m:
+            return None
+        self._withdraw()
+        self.last = PredictionStep(t=t, phase=Phase.IDLE, events=(Event.WITHDRAWN,))
+        return self.last
 
     def _withdraw(self) -> None:
         """The person went back out past ``withdraw_distance_m``: no prediction until they come

@@ -144,6 +144,7 @@ class DepthInitializer(Initializer):
         slack_m: float = 0.05,
         better_by_m: float = 0.2,
         reach_slack_m: float = 0.25,
+        min_lateral_m: float = 0.0,
     ) -> None:
         if hand not in HANDS:
             raise ValueError(f"hand must be right, left or any, got {hand!r}")
@@ -179,6 +180,15 @@ class DepthInitializer(Initializer):
         #: close for the head to be in view never shows
         self.reach_slack_m = reach_slack_m
         self.better_by_m = better_by_m
+        #: a hand on its side lies at least this far out from the chest across the heading (m).
+        #: Not 10 cm into the other side, as before: the other hand swings forwards there while
+        #: walking, and it was taken for the hand while the hand was behind the body, and even
+        #: while it could be seen. Renders, seeds 0 / 1, against -0.1 m: dev, the hand hidden but
+        #: reported tracked 10 / 10 -> 7 / 7 %, every tracked frame's error p95 36 / 36 -> 27 / 26
+        #: cm, the hand in view lost 2.3 / 2.2 -> 2.5 / 2.6 %; dev-variation 26 / 26 -> 22 / 22 %,
+        #: 46 / 47 -> 44 / 45 cm, 4.3 / 4.8 -> 5.3 / 5.6 %. +0.05 m lost more still in view
+        #: (dev-variation seed 0: 6.2 %)
+        self.min_lateral_m = min_lateral_m
         self._rays, self._rays_for = None, None
 
     def person_mask(self, frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -331,7 +341,7 @@ class DepthInitializer(Initializer):
         d = np.linalg.norm(pts - shoulder, axis=1)
         # reaching across the body: in front of the chest, not out at the other side
         across = across & (ahead > 0.3 - slack_m) & (rel[:, 2] > -0.3 - slack_m) & (lateral > -0.25 - slack_m)
-        ok = ((radius >= self.core_radius_m - slack_m) & ((lateral > -0.1 - slack_m) | across)
+        ok = ((radius >= self.core_radius_m - slack_m) & ((lateral > self.min_lateral_m - slack_m) | across)
               & (d >= self.min_reach_m - slack_m) & (d <= self.arm_reach_m + reach_slack_m) & (pts[:, 2] >= shoulder[2] - self.hang_m - slack_m))
         return ok, d + self.axis_weight * radius
 
