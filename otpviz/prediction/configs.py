@@ -159,15 +159,23 @@ def trained_motions(config) -> frozenset[str]:
     0-249, scripts/fit_extended.py), not on the hesitant motions only ``learned``'s hesitant models
     saw; the paper's configurations fit nothing."""
     names: set[str] = set()
+    read: dict[Path, dict] = {}  # each weights file read once
+
+    def listed(weights: Path, key: str) -> set[str]:
+        weights = weights.resolve()
+        if weights not in read:
+            read[weights] = _provenance_or_empty(weights)
+        return set(read[weights].get(key, ()))
+
     if isinstance(config, LearnedConfig):
-        names.update(_listed_motions(Path(config.weights_file).resolve() if config.weights_file else LEARNED_WEIGHTS))
+        names |= listed(Path(config.weights_file) if config.weights_file else LEARNED_WEIGHTS, "trained_motions")
     if isinstance(config, ExtendedConfig) and config.walking_weights == ExtendedConfig().walking_weights:  # learned too
-        names.update(set(_listed_motions(LEARNED_WEIGHTS)) - set(_listed_motions(LEARNED_WEIGHTS, "hesitant_motions")))
+        names |= listed(LEARNED_WEIGHTS, "trained_motions") - listed(LEARNED_WEIGHTS, "hesitant_motions")
     return frozenset(names)
 
 
-def _listed_motions(weights: Path, key: str = "trained_motions") -> tuple[str, ...]:
+def _provenance_or_empty(weights: Path) -> dict:
     try:
-        return tuple(provenance(weights).get(key, ()))
+        return provenance(weights)
     except (KeyError, ValueError, OSError):  # weights without a provenance list nothing
-        return ()
+        return {}
