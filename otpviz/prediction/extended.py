@@ -221,12 +221,11 @@ class ExtendedPredictor:
         speed_rel = float(np.linalg.norm(v_rel))
         walking = self._approach(c, self.recent_body.velocity()) >= self.config.min_approach_mps
         events: list[Event] = []
-        distance = self._to_robot(c)[1]
-        near = distance < self.config.start_distance_m
+        near = self._to_robot(c)[1] < self.config.start_distance_m
         if self.started is None and near:
             self.started = t
             events.append(Event.INTENT)
-        elif self.started is not None and distance > self.config.withdraw_distance_m:
+        elif self.started is not None and self._gone_away(c):
             self._withdraw()
             events.append(Event.WITHDRAWN)
         if walking:
@@ -399,11 +398,15 @@ class ExtendedPredictor:
         past ``withdraw_distance_m``; else None. A person who walks away after a reach ended (a
         hesitant one who stopped short, or one who handed over and left) is no longer handing
         over there; a new approach starts a new prediction."""
-        if self.started is None or chest is None or self._to_robot(chest)[1] <= self.config.withdraw_distance_m:
+        if self.started is None or chest is None or not self._gone_away(chest):
             return None
         self._withdraw()
         self.last = PredictionStep(t=t, phase=Phase.IDLE, events=(Event.WITHDRAWN,))
         return self.last
+
+    def _gone_away(self, chest: np.ndarray) -> bool:
+        """Whether the chest (robot frame, m) is back out past ``withdraw_distance_m``."""
+        return self._to_robot(chest)[1] > self.config.withdraw_distance_m
 
     def _withdraw(self) -> None:
         """The person went back out past ``withdraw_distance_m``: no prediction until they come
