@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from otpviz.geometry import CameraMount, Intrinsics, deproject_pixel, project, ray_table
 from otpviz.sources import body as B
 from otpviz.sources.synthetic import DEPTH_SCALE, NoiseModel, Renderer, body_mesh, hand_center, hand_visible
-from otpviz.tracking.body import BodyStatus, BodyTracker, block_min_depth, grid_blobs
+from otpviz.tracking.body import BodyEstimate, BodyStatus, BodyTracker, block_min_depth, grid_blobs
 from otpviz.tracking.hand import STEREO_BASELINE_M
 from otpviz.tracking.init import DepthInitializer
 from otpviz.tracking.tracker import HandTracker
@@ -320,8 +320,6 @@ def test_a_re_anchor_never_takes_the_other_hand_swinging_forwards():
     """Walking, the left hand swings 0.45 m ahead of the chest, where a right hand reaching
     across the body would be. A fresh search may take such a hand; a re-anchor of a tracked
     right hand may not."""
-    from otpviz.tracking.body import BodyEstimate
-
     chest = np.array([0.0, 1.6, 1.25])
     body = BodyEstimate(t=0.0, status=BodyStatus.TRACKED, chest=chest, heading=np.array([0.0, -1.0]),
                         right_shoulder=chest + [-0.17, 0.0, 0.16], left_shoulder=chest + [0.17, 0.0, 0.16])
@@ -335,8 +333,6 @@ def test_a_hand_found_lies_on_its_own_side_of_the_chest_and_a_tracked_one_within
     """The other hand swinging forwards below the chest, 4 cm to the left of the chest across the
     heading: never found as the right hand, though a right hand tracked there stays plausible
     (every limit widened by the 5 cm slack); 2 cm to the right it is found."""
-    from otpviz.tracking.body import BodyEstimate
-
     chest = np.array([0.0, 1.6, 1.25])
     body = BodyEstimate(t=0.0, status=BodyStatus.TRACKED, chest=chest, heading=np.array([0.0, -1.0]),
                         right_shoulder=chest + [-0.17, 0.0, 0.16], left_shoulder=chest + [0.17, 0.0, 0.16])
@@ -353,8 +349,6 @@ def test_a_re_anchor_never_pulls_a_reaching_hand_down_onto_a_knee():
     0.55 m lower (motion_normal_162's render). The track stays on the hand; a track hanging at
     the side (not reaching) may still be moved down to the end of its arm."""
     from types import SimpleNamespace
-
-    from otpviz.tracking.body import BodyEstimate
 
     chest = np.array([-0.15, 1.12, 1.23])
     body = BodyEstimate(t=0.0, status=BodyStatus.TRACKED, chest=chest, heading=np.array([0.0, -1.0]),
@@ -376,8 +370,6 @@ def test_a_re_anchor_on_a_standing_body_keeps_a_track_that_is_more_the_end_of_th
     torso. When that search returns a thigh while the track is on the reaching hand, the track
     stays (a jump there ended the paper's prediction on the synthetic suite); a track drifted up
     to the elbow is replaced."""
-    from otpviz.tracking.body import BodyEstimate
-
     chest = np.array([0.0, 1.6, 1.25])
     body = BodyEstimate(t=0.0, status=BodyStatus.TRACKED, chest=chest, standing=True, heading=np.array([0.0, -1.0]),
                         right_shoulder=chest + [-0.17, 0.0, 0.16], left_shoulder=chest + [0.17, 0.0, 0.16],

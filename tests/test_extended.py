@@ -7,7 +7,7 @@ import pytest
 from otpviz.evaluation.runner import evaluate
 from otpviz.evaluation.synthetic import StaticHandoverParams, static_handover, static_handover_set
 from otpviz.prediction.configs import CONFIGS, make_predictor, resolve_configs
-from otpviz.types import Phase
+from otpviz.types import Event, Phase
 
 EXT = CONFIGS["extended"]
 #: ``learned`` is ``extended`` with another walking prior: what holds for one holds for both
@@ -261,8 +261,6 @@ def test_a_reach_stopped_short_far_from_the_robot_is_abandoned_and_the_next_one_
     """A hesitant person's first reach comes to its end 1.36 m from the robot: no transfer happens
     there, so the prediction goes on (ABANDONED, back to waiting) instead of ending, and the reach
     after stepping in ends it near the reference."""
-    from otpviz.types import Event
-
     m = _hesitant_motion()
     steps = run(m, cfg=cfg)
     abandoned = [s.t for s in steps if Event.ABANDONED in s.events]
@@ -299,8 +297,6 @@ def test_a_person_who_goes_away_has_the_prediction_withdrawn_and_a_new_one_on_co
     then or not, and starts again (INTENT) within 2 m on the way back: one start and one
     withdrawal each, at the distances they name; the scored prediction is the second one."""
     from otpviz.evaluation.metrics import Trace
-    from otpviz.types import Event
-
     m = _coming_again(hand_seen_going)
     pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
     seen = np.isfinite(m.hand).all(axis=1)
@@ -326,8 +322,6 @@ def test_a_person_who_walks_away_after_a_reach_ended_has_it_withdrawn_and_a_new_
     there (the hand seen on the way out or not), and a new one starts within 2 m. Ended, the
     prediction used to be held for good: a hesitant person who stopped short and came again was
     scored on the first stop."""
-    from otpviz.types import Event
-
     m = exact_reach(duration_s=1.24)
     t_out = np.arange(m.t[-1] + 1.0 / 30.0, m.t[-1] + 6.0, 1.0 / 30.0)
     y = np.interp(t_out, t_out[0] + np.array([0.0, 0.5, 2.0, 3.0, 5.0]), [1.15, 1.15, 2.6, 2.6, 1.0])
@@ -373,8 +367,6 @@ def test_a_reach_whose_hand_is_lost_after_its_speed_peak_ends_at_its_end_time(cf
     """A standing person's reach near the robot whose hand leaves the view after the speed peak
     (it goes out of view beside the robot): t_f is known, so the reach ends then, at its last
     dynamic estimate, instead of holding its blend for good. Lost before the peak, it holds."""
-    from otpviz.types import Event
-
     m = exact_reach()
     pred = make_predictor(CONFIGS[cfg], m.robot_position, m.human_position)
     steps, lost_from = [], None
