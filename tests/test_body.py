@@ -126,6 +126,21 @@ def test_a_hand_is_the_free_end_of_an_arm_and_a_chest_or_thigh_is_not(reaching):
     assert init.inside_surface(MOUNT.to_camera(j[B.CHEST]), None) == ""  # no tracked body: nothing to judge by
 
 
+def test_the_head_and_the_upper_arm_are_not_the_hand():
+    """A hand's centre never rises above its shoulder (skeletons: at most 5 cm) nor comes nearer
+    it than 0.3 m: higher is the head, nearer is the arm with its hand out of sight. Judged
+    against the body track's own shoulder, the rest of the arm's limits kept clear."""
+    est, _ = track([standing(x=0.1, y=1.8)] * 8)[-1]
+    init = DepthInitializer(MOUNT)
+    sh, right, up = est.right_shoulder, est.right, np.array([0.0, 0.0, 1.0])
+    out = sh + 0.35 * right  # out beside the shoulder, clear of the body's core and its reach limits
+    assert init.implausible(MOUNT.to_camera(out + 0.05 * up), est) == ""
+    assert "cannot be the right hand" in init.implausible(MOUNT.to_camera(out + 0.25 * up), est)
+    assert "cannot be the right hand" in init.implausible(MOUNT.to_camera(est.chest + [0.0, 0.0, 0.4]), est)  # the head
+    assert init.inside_surface(MOUNT.to_camera(out), est) == ""
+    assert "m from the shoulder: the arm" in init.inside_surface(MOUNT.to_camera(sh - 0.25 * up), est)
+
+
 @settings(max_examples=100, deadline=None)
 @given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.integers(5, 40))
 def test_shell_resultant_closed_form(ux, uy, uz, n):

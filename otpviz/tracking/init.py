@@ -140,6 +140,7 @@ class DepthInitializer(Initializer):
         min_reach_m: float = 0.25,
         core_radius_m: float = 0.21,
         hang_m: float = 0.68,
+        rise_m: float = 0.1,
         axis_weight: float = 2.0,
         slack_m: float = 0.05,
         better_by_m: float = 0.2,
@@ -169,6 +170,12 @@ class DepthInitializer(Initializer):
         #: nothing of a hand hangs lower than this below its shoulder (dev: the hand's centre at
         #: most 0.64 m, the fingertips some 5 cm lower): lower is a leg
         self.hang_m = hang_m
+        #: nor does its centre rise higher than this above its shoulder (dev and dev-variation
+        #: skeletons: at most 0.0 and 0.05 m): higher is the head, which leans out in front of
+        #: the chest's axis beyond the core while walking. Renders, seeds 0 / 1: the hand hidden
+        #: but reported tracked on dev 7.0 / 7.3 -> 6.1 / 6.5 %, on dev-variation 21.6 / 22.1 ->
+        #: 19.8 / 21.1 %; the hand in view lost +0.1 points (the head, tracked before)
+        self.rise_m = rise_m
         #: the end of the arm is far from the shoulder and, weighted this much more, from the
         #: body's axis (dev renders: 80 % of the visible hands found within 10 cm, against 60 %
         #: for the distance from the shoulder alone)
@@ -328,11 +335,12 @@ class DepthInitializer(Initializer):
     def _arm_score(self, body, pts: np.ndarray, side: str, slack_m: float = 0.0,
                    reach_slack_m: float = 0.0, across: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(where a hand on ``side`` may be, how much like the end of that arm) for robot-frame
-        points: within reach of the shoulder, outside the body's core, not the other arm (on
-        this side, or well in front: a hand reaching across the body); the score grows with the
-        distance from the shoulder and, twice as fast, from the body's axis. ``slack_m`` widens
-        every limit, ``reach_slack_m`` the reach (a tracked hand is judged more leniently than a
-        candidate is chosen). Without ``across`` a hand reaching across the body does not count."""
+        points: within reach of the shoulder, no lower than a hanging hand nor higher than the
+        shoulder, outside the body's core, not the other arm (on this side, or well in front: a
+        hand reaching across the body); the score grows with the distance from the shoulder
+        and, twice as fast, from the body's axis. ``slack_m`` widens every limit,
+        ``reach_slack_m`` the reach (a tracked hand is judged more leniently than a candidate
+        is chosen). Without ``across`` a hand reaching across the body does not count."""
         rel = pts - body.chest
         lateral = rel @ body.right * (1.0 if side == "right" else -1.0)
         ahead = rel[:, :2] @ body.heading
@@ -342,7 +350,8 @@ class DepthInitializer(Initializer):
         # reaching across the body: in front of the chest, not out at the other side
         across = across & (ahead > 0.3 - slack_m) & (rel[:, 2] > -0.3 - slack_m) & (lateral > -0.25 - slack_m)
         ok = ((radius >= self.core_radius_m - slack_m) & ((lateral > self.min_lateral_m - slack_m) | across)
-              & (d >= self.min_reach_m - slack_m) & (d <= self.arm_reach_m + reach_slack_m) & (pts[:, 2] >= shoulder[2] - self.hang_m - slack_m))
+              & (d >= self.min_reach_m - slack_m) & (d <= self.arm_reach_m + reach_slack_m)
+              & (pts[:, 2] >= shoulder[2] - self.hang_m - slack_m) & (pts[:, 2] <= shoulder[2] + self.rise_m + slack_m))
         return ok, d + self.axis_weight * radius
 
     def arm_root(self, body=None) -> np.ndarray | None:
@@ -378,7 +387,8 @@ class DepthInitializer(Initializer):
 
     def implausible(self, position_cam: np.ndarray, body) -> str:
         """Why a tracked hand (camera frame) cannot be the hand of the tracked body ("" if it
-        can): out of the arm's reach, inside the torso or the legs, or below the hanging hand.
+        can): out of the arm's reach, inside the torso or the legs, below the hanging hand or
+        above the shoulder (the head).
         Only for a tracked body; a fixed-pixel or slow initializer says nothing."""
         if not _usable(body):
             return ""
@@ -389,12 +399,18 @@ class DepthInitializer(Initializer):
         return f"the tracked point cannot be the {self.hand} hand of the tracked body"
 
     def inside_surface(self, position_cam: np.ndarray, body=None) -> str:
-        """See :meth:`Initializer.inside_surface`: on a tracked body, the body's points in a shell
-        around the position (SHELL_M) lie all around it, not to one side as a forearm does
-        behind a hand (their mean direction's length below END_MIN_RESULTANT)."""
+        """See :meth:`Initializer.inside_surface`: on a tracked body, the position lies nearer
+        its shoulder than a hand's centre does (UPPER_ARM_M: the arm, its hand behind the body
+        or beyond it), or the body's points in a shell around it (SHELL_M) lie all around it,
+        not to one side as a forearm does behind a hand (their mean direction's length below
+        END_MIN_RESULTANT)."""
         if not _usable(body):
             return ""
-        r = shell_resultant(body.points[body.mask], self.mount.to_robot(position_cam))
+        p = self.mount.to_robot(position_cam)
+        reach = min(float(np.linalg.norm(p - _shoulder(body, side))) for side in self._sides())
+        if reach < UPPER_ARM_M:
+            return f"the tracked point is {reach:.2f} m from the shoulder: the arm, not its end"
+        r = shell_resultant(body.points[body.mask], p)
         if r is None or r >= END_MIN_RESULTANT:
             return ""
         return f"the tracked point is inside a surface, not at the end of an arm (resultant {r:.2f})"
@@ -527,6 +543,14 @@ TIP_CANDIDATES = 20
 #: frames within 15 cm of the true hand, 40 % of those in view more than 15 cm off and 19 % of
 #: those tracked while the hand was hidden.
 SHELL_M, SHELL_MIN_POINTS, END_MIN_RESULTANT = (0.12, 0.20), 5, 0.5
+#: a hand's centre lies farther from its shoulder than this (dev and dev-variation skeletons:
+#: 0.1 % of frames nearer than 0.31 m, none nearer than 0.26 m): a tracked point nearer the
+#: body's estimated shoulder is the arm, its hand out of sight. Renders, seeds 0 / 1, after the
+#: rise limit: the hand hidden but reported tracked on dev 6.1 / 6.5 -> 6.0 / 6.5 %, on
+#: dev-variation 19.8 / 21.1 -> 19.0 / 18.6 %; the hand in view reported hidden +0.1-0.2 points,
+#: lost +0.0-0.1; learned end to end on dev-variation +1 motion at the end (0.35 m: 18.1 / 18.0 %,
+#: lost +0.3 points on seed 1)
+UPPER_ARM_M = 0.30
 
 
 def shell_resultant(pts: np.ndarray, p: np.ndarray, shell_m: tuple[float, float] = SHELL_M) -> float | None:
