@@ -141,6 +141,25 @@ def test_the_head_and_the_upper_arm_are_not_the_hand():
     assert "m from the shoulder: the arm" in init.inside_surface(MOUNT.to_camera(sh - 0.25 * up), est)
 
 
+def test_an_arm_running_on_behind_a_nearer_surface_near_its_shoulder_is_no_hand():
+    """A track within 0.5 m of the shoulder whose region runs on behind something nearer the
+    camera, farther out along the arm than the point tracked, is a forearm with its hand behind
+    that surface; a region running on behind it nearer the shoulder, or a point out at a hand's
+    reach, is not judged so."""
+    from otpviz.tracking.init import STUMP_REACH_M
+
+    est, _ = track([standing(x=0.1, y=1.8)] * 8)[-1]
+    init = DepthInitializer(MOUNT)
+    sh, down = est.right_shoulder, np.array([0.0, 0.0, -1.0])
+    forearm = sh + 0.35 * down
+    cam = MOUNT.to_camera
+    assert "behind a nearer surface" in init.behind_surface(cam(forearm), cam((sh + 0.42 * down)[None]), est)
+    assert init.behind_surface(cam(forearm), cam((sh + 0.30 * down)[None]), est) == ""
+    assert init.behind_surface(cam(sh + (STUMP_REACH_M + 0.02) * down), cam((sh + 0.6 * down)[None]), est) == ""
+    assert init.behind_surface(cam(forearm), np.zeros((0, 3)), est) == ""
+    assert init.behind_surface(cam(forearm), cam((sh + 0.42 * down)[None]), None) == ""  # no body: nothing to judge by
+
+
 @settings(max_examples=100, deadline=None)
 @given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.integers(5, 40))
 def test_shell_resultant_closed_form(ux, uy, uz, n):

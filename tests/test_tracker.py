@@ -129,6 +129,27 @@ def test_tracking_walks_down_a_plain_forearm_to_its_end(k):
     assert np.linalg.norm(position - end) < 0.015
 
 
+def test_a_region_running_on_behind_a_nearer_surface_says_where():
+    """A forearm whose end is covered by something 25 cm nearer the camera (the other arm, the
+    torso): the region's points next to it are ``behind``; the same arm in the open has none,
+    and where the sphere cuts the arm (the arm going on, nearer the camera) does not count."""
+    end = np.array([0.05, 0.10, 1.3])
+    shoulder, elbow, open_arm = forearm_scene(end)
+    up_the_arm = (elbow - end) / np.linalg.norm(elbow - end)
+    cover = end + 0.04 * up_the_arm + [0.0, 0.0, -0.25]
+    scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
+    scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035).add_sphere(cover, 0.06)
+    covered = np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
+    seed = end + 0.12 * up_the_arm
+    est = locate_hand(covered, DEPTH_SCALE, VGA, seed, TrackerConfig())
+    assert len(est.behind) > 0
+    # on the arm, where it meets the cover's silhouette: within the cover's radius of its axis
+    ray = cover / np.linalg.norm(cover)
+    off_axis = np.linalg.norm(est.behind - np.outer(est.behind @ ray, ray), axis=1)
+    assert np.all(est.behind[:, 2] > cover[2] + 0.15) and np.median(off_axis) < 0.09
+    assert len(locate_hand(open_arm, DEPTH_SCALE, VGA, seed, TrackerConfig()).behind) == 0
+
+
 def test_follows_hand_at_2_mps_at_30_fps():
     tracker = HandTracker(mount=CameraMount())
     errors = []

@@ -102,6 +102,9 @@ class HandEstimate:
     at_edge: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     #: where the region's sphere cuts the arm (the cut's mean point), or None when nothing runs on
     cut_center: np.ndarray | None = None
+    #: region points next to a surface more than OCCLUDER_M nearer the camera, not where the sphere
+    #: cuts the arm: where the surface runs on behind something in front of it; (0, 3) when none
+    behind: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 class TrackingFailure(Exception):
@@ -249,6 +252,8 @@ def locate_hand(
     approx = np.array([X.flat[a], Y.flat[a], z.flat[a]], dtype=np.float32)
     xr, yr = X[region], Y[region]
     edge = region & _image_edge(intr, bounds, step, z)
+    front = np.where(valid & ~region, z, np.float32(np.inf))
+    behind = region & ~cut & (cv2.erode(front, _KERNEL3) < z - OCCLUDER_M)
     # 5. mean shift (Eq. 1), in 3D
     return HandEstimate(
         position=_mean_shift(cfg, xr, yr, zr, approx),
@@ -258,6 +263,7 @@ def locate_hand(
         boundary=np.column_stack([X[boundary], Y[boundary], z[boundary]]),
         at_edge=np.column_stack([X[edge], Y[edge], z[edge]]),
         cut_center=np.array([float(c[cut].mean()) for c in (X, Y, z)]) if cut.any() else None,
+        behind=np.column_stack([X[behind], Y[behind], z[behind]]),
     )
 
 
@@ -285,6 +291,9 @@ def left_band_px(intr: Intrinsics, z_m):
 #: the seed is searched within this of x_prev first (m), and taken from there when it lies within
 #: NEAR_FOUND_M: a point that near projects inside that window from 0.3 m on, even at the image's edge
 NEAR_SEARCH_M, NEAR_FOUND_M = 0.10, 0.04
+#: a pixel outside the hand region this much nearer the camera than a region pixel next to it is
+#: something in front of the region's surface (m): the hand's own relief is within its sphere
+OCCLUDER_M = 0.05
 
 
 def _coarse_closest(depth, depth_scale, rays, cfg, bounds, p32):

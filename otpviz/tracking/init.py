@@ -90,6 +90,12 @@ class Initializer:
         its hand beyond it ("" if it is not)."""
         return ""
 
+    def behind_surface(self, position_cam: np.ndarray, behind_cam: np.ndarray, body=None) -> str:
+        """Why a tracked position (camera frame) is an arm running on behind a nearer surface, its
+        hand out of sight ("" if it is not); ``behind_cam``: the region's points where it does
+        (:attr:`HandEstimate.behind`)."""
+        return ""
+
     def begin(self, frame: Frame, body=None) -> InitJob:
         job = InitJob(frame)
         try:
@@ -385,6 +391,24 @@ class DepthInitializer(Initializer):
         return (f"the {self.hand} arm runs into the image's left no-depth band {reach:.2f} m from the shoulder: "
                 "the hand is in the band, out of sight")
 
+    def behind_surface(self, position_cam: np.ndarray, behind_cam: np.ndarray, body=None) -> str:
+        """See :meth:`Initializer.behind_surface`: on a tracked body, the point tracked lies
+        within STUMP_REACH_M of the shoulder (a forearm, as :meth:`cut_by_border` has it) and the
+        region runs on behind a nearer surface farther out from the shoulder than that point.
+        Renders, seeds 0 / 1: of the tracked frames this turns `hidden` with the hand in view, 2 /
+        4 of 97 / 128 on dev and 0 / 2 of 51 / 61 on dev-variation lay within 10 cm of it (median
+        22-24 cm off); the hand hidden but reported tracked on dev 6.0 / 6.5 -> 5.8 / 6.3 %, on
+        dev-variation 19.0 / 18.6 -> 17.6 / 17.6 %."""
+        if not _usable(body) or len(behind_cam) == 0:
+            return ""
+        p = self.mount.to_robot(position_cam)
+        shoulder = min((_shoulder(body, s) for s in self._sides()), key=lambda sh: float(np.linalg.norm(p - sh)))
+        reach = float(np.linalg.norm(p - shoulder))
+        out = float(np.max(np.linalg.norm(self.mount.to_robot(behind_cam) - shoulder, axis=1)))
+        if reach >= STUMP_REACH_M or out <= reach:
+            return ""
+        return f"the {self.hand} arm runs on behind a nearer surface {reach:.2f} m from the shoulder: the hand is out of sight"
+
     def implausible(self, position_cam: np.ndarray, body) -> str:
         """Why a tracked hand (camera frame) cannot be the hand of the tracked body ("" if it
         can): out of the arm's reach, inside the torso or the legs, below the hanging hand or
@@ -508,6 +532,9 @@ class AsyncInitializer(Initializer):
 
     def cut_by_border(self, position_cam: np.ndarray, region_cam: np.ndarray, body, intr: Intrinsics) -> str:
         return self.inner.cut_by_border(position_cam, region_cam, body, intr)
+
+    def behind_surface(self, position_cam: np.ndarray, behind_cam: np.ndarray, body=None) -> str:
+        return self.inner.behind_surface(position_cam, behind_cam, body)
 
     def begin(self, frame: Frame, body=None) -> InitJob:
         job = InitJob(frame)

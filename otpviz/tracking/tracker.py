@@ -232,6 +232,10 @@ class HandTracker:
             if found is not None and np.linalg.norm(found - est.position) > self.reanchor_m:
                 return self._restart(frame, started, found, "reanchored", "re-anchoring failed")
             return self._observe(frame, TrackStatus.HIDDEN, started, est=est, velocity=velocity, reason=why)
+        # a forearm whose hand went behind the torso or the other arm: its end in view is no hand
+        why = self.initializer.behind_surface(est.position, est.behind, self._body)
+        if why:
+            return self._observe(frame, TrackStatus.HIDDEN, started, est=est, velocity=velocity, reason=why)
         return self._observe(frame, TrackStatus.TRACKING, started, est=est, velocity=velocity)
 
     def _leaving_view(self, frame: Frame, position: np.ndarray) -> str:
