@@ -338,6 +338,11 @@ class DepthInitializer(Initializer):
         """The sides a hand is sought on: ``hand``, or both for "any"."""
         return ("right", "left") if self.hand == "any" else (self.hand,)
 
+    def _nearest_shoulder(self, body, p: np.ndarray) -> tuple[np.ndarray, float]:
+        """(the shoulder of the sides sought nearest ``p``, its distance from ``p``), robot frame (m)."""
+        shoulder = min((_shoulder(body, s) for s in self._sides()), key=lambda sh: float(np.linalg.norm(p - sh)))
+        return shoulder, float(np.linalg.norm(p - shoulder))
+
     def _arm_score(self, body, pts: np.ndarray, side: str, slack_m: float = 0.0,
                    reach_slack_m: float = 0.0, across: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(where a hand on ``side`` may be, how much like the end of that arm) for robot-frame
@@ -379,8 +384,7 @@ class DepthInitializer(Initializer):
         if not _usable(body) or len(region_cam) == 0:
             return ""
         p = self.mount.to_robot(position_cam)
-        shoulder = min((_shoulder(body, s) for s in self._sides()), key=lambda sh: float(np.linalg.norm(p - sh)))
-        reach = float(np.linalg.norm(p - shoulder))
+        shoulder, reach = self._nearest_shoulder(body, p)
         if reach >= STUMP_REACH_M:
             return ""
         # the arm's end in view: the region's point farthest from the shoulder
@@ -402,8 +406,7 @@ class DepthInitializer(Initializer):
         if not _usable(body) or len(behind_cam) == 0:
             return ""
         p = self.mount.to_robot(position_cam)
-        shoulder = min((_shoulder(body, s) for s in self._sides()), key=lambda sh: float(np.linalg.norm(p - sh)))
-        reach = float(np.linalg.norm(p - shoulder))
+        shoulder, reach = self._nearest_shoulder(body, p)
         out = float(np.max(np.linalg.norm(self.mount.to_robot(behind_cam) - shoulder, axis=1)))
         if reach >= STUMP_REACH_M or out <= reach:
             return ""
@@ -431,7 +434,7 @@ class DepthInitializer(Initializer):
         if not _usable(body):
             return ""
         p = self.mount.to_robot(position_cam)
-        reach = min(float(np.linalg.norm(p - _shoulder(body, side))) for side in self._sides())
+        _, reach = self._nearest_shoulder(body, p)
         if reach < UPPER_ARM_M:
             return f"the tracked point is {reach:.2f} m from the shoulder: the arm, not its end"
         r = shell_resultant(body.points[body.mask], p)
