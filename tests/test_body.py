@@ -12,7 +12,7 @@ from otpviz.sources import body as B
 from otpviz.sources.synthetic import DEPTH_SCALE, NoiseModel, Renderer, body_mesh, hand_center, hand_visible
 from otpviz.tracking.body import BodyEstimate, BodyStatus, BodyTracker, block_min_depth, grid_blobs
 from otpviz.tracking.hand import STEREO_BASELINE_M
-from otpviz.tracking.init import DepthInitializer
+from otpviz.tracking.init import STUMP_REACH_M, DepthInitializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.types import Frame, TrackStatus
 
@@ -146,8 +146,6 @@ def test_an_arm_running_on_behind_a_nearer_surface_near_its_shoulder_is_no_hand(
     camera, farther out along the arm than the point tracked, is a forearm with its hand behind
     that surface; a region running on behind it nearer the shoulder, or a point out at a hand's
     reach, is not judged so."""
-    from otpviz.tracking.init import STUMP_REACH_M
-
     est, _ = track([standing(x=0.1, y=1.8)] * 8)[-1]
     init = DepthInitializer(MOUNT)
     sh, down = est.right_shoulder, np.array([0.0, 0.0, -1.0])

@@ -131,8 +131,8 @@ def test_tracking_walks_down_a_plain_forearm_to_its_end(k):
 
 def test_a_region_running_on_behind_a_nearer_surface_says_where():
     """A forearm whose end is covered by something 25 cm nearer the camera (the other arm, the
-    torso): the region's points next to it are ``behind``; the same arm in the open has none,
-    and where the sphere cuts the arm (the arm going on, nearer the camera) does not count."""
+    torso): the region's points next to it are ``behind``, on the arm where the cover's
+    silhouette crosses it; the same arm in the open has none."""
     end = np.array([0.05, 0.10, 1.3])
     shoulder, elbow, open_arm = forearm_scene(end)
     up_the_arm = (elbow - end) / np.linalg.norm(elbow - end)
