@@ -262,6 +262,25 @@ def test_the_tracking_figures_count_a_hidden_hand_reported_tracked_and_a_reach_t
     assert np.isnan(sink.hand[-1]).all() and np.isnan(sink.hand[-2]).all() and not np.isnan(sink.hand[-4]).any()
 
 
+def test_each_frame_is_judged_against_the_truth_as_eval_counts_it():
+    """The viewer's truth lane and eval share one judgement of a frame: the hand hidden and
+    reported tracked or not; the hand in view and not reported (lost or hidden); reported with
+    the hand more or less than 15 cm off; nothing said where the sidecar knows neither the hand
+    nor whether it can be seen."""
+    from otpviz.evaluation.truth import HIDDEN, HIDDEN_TRACKED, MISSED, OFF_HAND, ON_HAND, verdict
+
+    truth = np.array([0.2, 0.6, 1.1])
+    off = truth + [0.0, 0.149, 0.0]
+    assert verdict(True, truth + [0.2, 0.0, 0.0], truth, False) == HIDDEN_TRACKED  # however far: TRACKED is not the hand
+    assert verdict(True, truth, truth, False) == HIDDEN_TRACKED
+    assert verdict(False, None, truth, False) == HIDDEN
+    assert verdict(False, None, truth, True) == MISSED and verdict(False, truth, truth, True) == MISSED  # lost or reported hidden
+    assert verdict(True, off, truth, True) == ON_HAND and verdict(True, off, truth, None) == ON_HAND
+    assert verdict(True, truth + [0.0, 0.0, -0.151], truth, True) == OFF_HAND
+    assert verdict(False, None, None, None) is None and verdict(True, truth, None, None) is None
+    assert verdict(False, None, truth, None) is None  # lost, and nobody knows whether it could be seen
+
+
 @pytest.mark.slow
 def test_eval_of_two_folders_reports_each_apart_as_it_scores_alone(tmp_path, otpviz):
     """Walk-by and hesitant motions (dev, dev-variation) are reported apart as well as pooled:

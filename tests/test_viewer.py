@@ -312,17 +312,25 @@ def test_phases_are_state_timelines(export_rrd):
     assert lane("/states/body")[0][0] == "tracked"
 
 
-def test_a_person_who_walks_away_and_back_has_the_prediction_withdrawn_in_the_rrd(variation_set, tmp_path, otpviz):
-    """motion_variation_4 rendered and exported: the person starts 1.6 m from the robot, walks back
-    out to 3 m and comes again. learned's lane goes intent detected -> waiting -> intent detected
-    -> ended; the event log says "withdrawn" once, at the frame the lane turns to waiting; no
-    integrated OTP is drawn from there until the new intent, and one is on every other frame from
-    the first intent to the end."""
-    rec, out = tmp_path / "away.db3", tmp_path / "away.rrd"
+@pytest.fixture(scope="module")
+def away_export(variation_set, tmp_path_factory):
+    """motion_variation_4 rendered (its sidecar has the true hand and its visibility at every
+    frame) and exported with learned: (the recording, the .rrd)."""
+    folder = tmp_path_factory.mktemp("away")
+    rec, out = folder / "away.db3", folder / "away.rrd"
     assert otpviz("synth", "--motion", variation_set / "motion_variation_4_skeleton.npz", "-o", rec).returncode == 0
     proc = otpviz("export", rec, "-o", out, "-c", "learned")
     assert proc.returncode == 0, proc.stderr
-    chunks = chunks_by_path(out)
+    return rec, out
+
+
+def test_a_person_who_walks_away_and_back_has_the_prediction_withdrawn_in_the_rrd(away_export):
+    """motion_variation_4: the person starts 1.6 m from the robot, walks back out to 3 m and comes
+    again. learned's lane goes intent detected -> waiting -> intent detected -> ended; the event
+    log says "withdrawn" once, at the frame the lane turns to waiting; no integrated OTP is drawn
+    from there until the new intent, and one is on every other frame from the first intent to the
+    end."""
+    chunks = chunks_by_path(away_export[1])
     frames, states = column(chunks["/states/predictor/learned"], "StateChange:state")
     lane = [(int(f), s[0]) for f, s in zip(frames, states)]
     assert [s for _, s in lane] == ["intent detected", "waiting", "intent detected", "ended"], lane
@@ -332,6 +340,31 @@ def test_a_person_who_walks_away_and_back_has_the_prediction_withdrawn_in_the_rr
     f, points = column(chunks["/world/otp/learned/integrated"], "Points3D:positions")
     drawn = {int(k) for k, p in zip(f, points) if p}
     assert not drawn & set(range(away, back)) and set(range(lane[0][0], away)) | set(range(back, int(max(f)) + 1)) <= drawn
+
+
+def test_the_truth_lane_marks_the_frames_eval_counts_as_wrong(away_export, tmp_path):
+    """A render's sidecar knows where the hand is and whether it can be seen: the .rrd's truth lane
+    judges every frame against it, and the frames it marks are the ones eval counts. On
+    motion_variation_4 the tracker follows something else for a few frames while the hand is hidden
+    (eval's hidden_tracked_frames), and the lane says "hand hidden, tracked" on exactly that many;
+    it is "hand hidden" or "hand hidden, tracked" on exactly eval's hidden frames, and "hand in view,
+    not tracked" on its in-view frames lost or reported hidden."""
+    from otpviz.evaluation.truth import HIDDEN, HIDDEN_TRACKED, MISSED, ON_HAND, VERDICTS
+
+    rec, rrd = away_export
+    out = tmp_path / "e.json"
+    proc = otpviz("eval", rec, "-c", "learned", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    tr = json.loads(out.read_text())["tracking"]
+    chunks = chunks_by_path(rrd)
+    f, states = column(chunks["/states/truth"], "StateChange:state")
+    shown = latest_at([int(k) for k in f], [s[0] for s in states], tr["frames"])
+    assert set(shown) <= set(VERDICTS) and ON_HAND in shown
+    assert shown.count(HIDDEN_TRACKED) == tr["hidden_tracked_frames"] > 0
+    assert shown.count(HIDDEN) + shown.count(HIDDEN_TRACKED) == tr["hidden_frames"]
+    assert shown.count(MISSED) == tr["lost_visible_frames"] + tr["visible_reported_hidden_frames"] > 0
+    config = next(c for c in chunks["/states/truth"] if c.is_static).to_record_batch()
+    assert config.column("StateConfiguration:values").to_pylist()[0] == list(VERDICTS)
 
 
 def test_a_hidden_track_is_drawn_apart_in_the_rrd(tmp_path):

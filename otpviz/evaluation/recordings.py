@@ -13,6 +13,7 @@ import numpy as np
 from otpviz.evaluation.datasets import Motion
 from otpviz.evaluation.metrics import MotionScore, Trace, score_motion
 from otpviz.evaluation.runner import EvalResult, Skipped, collect, score_one
+from otpviz.evaluation.truth import HIDDEN_TRACKED, OFF_HAND_M, hand_error_m, verdict
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import SessionFrame, build_session, run
 from otpviz.sidecars import DataError, check_transfer_time
@@ -25,7 +26,7 @@ from otpviz.types import PredictionStep, TrackStatus
 #: the tracking figures' window before the reference transfer (the reach), s
 REACH_WINDOW_S = 1.0
 #: a tracked hand this far from the true one in the last second is on something else (m)
-REACH_WRONG_M = 0.15
+REACH_WRONG_M = OFF_HAND_M
 #: where the sidecar has the ground truth at every frame, the predictors are also replayed with
 #: it in place of a tracker's output, to show which stage of the chain loses the points:
 #: name -> (the hand, the chest: "tracked" or "truth"; the frames: "tracked", "visible" (the
@@ -86,13 +87,12 @@ class EvalSink:
         self.lost_reach += in_reach and lost
         hidden = sf.hand_visible is False
         self.hidden += hidden
-        self.hidden_tracked += hidden and obs.seen
+        self.hidden_tracked += verdict(obs.seen, obs.position_robot, sf.truth, sf.hand_visible) == HIDDEN_TRACKED
         self.reported_hidden += reported_hidden
         self.visible_reported_hidden += bool(sf.hand_visible) and reported_hidden
         if obs.seen:
             self.delays_ms.append(obs.delay_ms)
-            if sf.truth is not None and obs.position_robot is not None:
-                e = float(np.linalg.norm(obs.position_robot - sf.truth))
+            if (e := hand_error_m(obs.position_robot, sf.truth)) is not None:
                 self.errors_m.append(e)
                 if in_reach:
                     self.reach_errors_m.append(e)

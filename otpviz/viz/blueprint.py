@@ -35,7 +35,7 @@ def default_blueprint(configs: list[str], time_to_transfer: bool = False, live: 
         rrb.Horizontal(
             rrb.Vertical(
                 scene,
-                rrb.StateTimelineView(name="phases: predictors, tracker, body", origin="states"),
+                rrb.StateTimelineView(name="phases: predictors, tracker, body, truth", origin="states"),
                 rrb.TextLogView(name="events", origin="events"),
                 row_shares=[5, 3, 1],
             ),

@@ -22,6 +22,7 @@ import numpy as np
 import rerun as rr
 
 from otpviz.evaluation.metrics import COARSE_BOX_M, FINE_BOXES_M
+from otpviz.evaluation.truth import HIDDEN, HIDDEN_TRACKED, MISSED, OFF_HAND, ON_HAND, verdict
 from otpviz.session import SessionFrame
 from otpviz.sources.report import DEPTH_ENTITY, DEPTH_TIME_FIELD, REPORT_ENTITY, report_document
 from otpviz.geometry import CameraMount
@@ -43,6 +44,10 @@ SPREAD = np.array([[255, 255, 255, 110]], dtype=np.uint8)  # the 90 % region: a 
 _NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to draw this frame
 #: a HIDDEN track's position: grey, as a position the tracker does not vouch for
 HIDDEN_HAND = _rgb(150, 150, 150)
+#: the truth lane: the hand tracked green, something else tracked red or crimson, the hand in view
+#: missed orange (not the boxes' green and red: those say where the prediction is)
+VERDICT_COLORS = {ON_HAND: _rgb(60, 170, 110), OFF_HAND: _rgb(210, 40, 130), HIDDEN_TRACKED: _rgb(150, 30, 50),
+                  MISSED: _rgb(255, 150, 0), HIDDEN: GREY}
 REGION_MAX_POINTS = 1500
 BODY_MAX_POINTS = 300
 TRAIL_FRAMES = 45
@@ -449,9 +454,17 @@ class RerunSink:
 
     def _log_states(self, sf: SessionFrame) -> None:
         """Each configuration's phase, the tracker's and the body's state, as lanes of a state
-        timeline: logged when they change."""
+        timeline: logged when they change. Where the sidecar has the truth (renders), a lane
+        judges the tracker's frame against it, as eval counts it: a TRACKED frame that is not
+        the hand shows there."""
         obs = sf.observation
         lanes = {"tracker": tracker_state(obs)}
+        judged = verdict(obs.seen, obs.position_robot, sf.truth, sf.hand_visible)
+        if judged is not None or "truth" in self._states:
+            if "truth" not in self._states:
+                self.rec.log("states/truth", rr.StateConfiguration(
+                    values=list(VERDICT_COLORS), colors=list(VERDICT_COLORS.values())), static=True)
+            lanes["truth"] = judged or ""  # "": the sidecar cannot tell here (a gap in the lane)
         if obs.body is not None:
             lanes["body"] = obs.body.status.value
         for name, step in sf.steps.items():

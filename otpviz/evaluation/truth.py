@@ -1,0 +1,40 @@
+"""One tracker frame judged against the sidecar's ground truth (renders, annotated recordings).
+
+One definition for what ``eval`` counts and what the viewer's ``truth`` lane shows, so that a
+user who scrubs to a frame eval counted as wrong sees it marked there."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: a tracked hand this far from the true one is on something else (m)
+OFF_HAND_M = 0.15
+
+ON_HAND = "on the hand"
+OFF_HAND = "off the hand (> 15 cm)"
+HIDDEN_TRACKED = "hand hidden, tracked"  # the tracker follows something else: TRACKED is not the hand
+MISSED = "hand in view, not tracked"  # lost or reported hidden while the hand could be seen
+HIDDEN = "hand hidden"  # ... and not reported tracked: right
+VERDICTS = (ON_HAND, OFF_HAND, HIDDEN_TRACKED, MISSED, HIDDEN)
+
+
+def hand_error_m(position_robot: np.ndarray | None, truth: np.ndarray | None) -> float | None:
+    """The distance from the tracked to the true hand (robot frame, m); None without either."""
+    if position_robot is None or truth is None:
+        return None
+    return float(np.linalg.norm(np.asarray(position_robot, float) - np.asarray(truth, float)))
+
+
+def verdict(seen: bool, position_robot: np.ndarray | None, truth: np.ndarray | None,
+            visible: bool | None) -> str | None:
+    """What a frame's tracker output is against the truth: one of VERDICTS, or None where the
+    sidecar cannot tell (no visibility and no true hand). ``seen``: the tracker reports the hand
+    (tracked or initialized); ``visible``: the sidecar says the hand can be seen (None: unknown)."""
+    if visible is False:
+        return HIDDEN_TRACKED if seen else HIDDEN
+    if not seen:
+        return MISSED if visible else None
+    error = hand_error_m(position_robot, truth)
+    if error is None:
+        return None
+    return OFF_HAND if error > OFF_HAND_M else ON_HAND
