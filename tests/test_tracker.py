@@ -468,6 +468,7 @@ def test_a_session_does_not_feed_predictors_a_hidden_hand():
 
 
 def test_hand_jump_faster_than_a_human_is_a_loss():
+    """...where the initializer cannot say where the hand is now (a fixed pixel never re-anchors)."""
     tracker = HandTracker(config=TrackerConfig(max_speed_mps=6.0), initializer=PixelInitializer(0, 0), mount=CameraMount())
     hand = np.array([0.15, 0.05, 1.0])
     f0 = depth_frame(person_scene(hand, hand_radius_m=0.04).render(SMALL), SMALL, 0.0, 0)
@@ -478,6 +479,24 @@ def test_hand_jump_faster_than_a_human_is_a_loss():
     f1 = depth_frame(person_scene(moved, hand_radius_m=0.04).render(SMALL), SMALL, 1 / 30, 1)
     (obs,) = tracker.process(f1)
     assert obs.status is TrackStatus.LOST and ("jumped" in obs.reason or "point within" in obs.reason)
+
+
+def test_a_hand_that_jumps_is_searched_for_on_the_same_frame():
+    """A jump faster than a hand moves is a slip of the track or a snap of the hand, and the hand
+    is where the initializer finds the end of the arm on that frame: the observation is a
+    re-anchor there, not a loss (before: lost, and found on the next frame). So for every way a
+    track loses the hand's surface. The person of the paper's setting, reaching towards the
+    camera; the hand moves 25 cm across in one frame."""
+    hand = np.array([0.2, 0.1, 1.05])
+    tracker = HandTracker(config=TrackerConfig(max_speed_mps=6.0), mount=CameraMount())
+    (obs,) = tracker.process(depth_frame(person_scene(hand, hand_radius_m=0.04).render(VGA), VGA, 0.0, 0))
+    assert obs.status is TrackStatus.INITIALIZED
+    moved = hand + [-0.25, 0.0, 0.0]  # 7.5 m/s
+    (obs,) = tracker.process(depth_frame(person_scene(moved, hand_radius_m=0.04).render(VGA), VGA, 1 / 30, 1))
+    assert obs.status is TrackStatus.INITIALIZED and obs.events == ("reanchored",), obs.reason
+    assert np.linalg.norm(obs.position - moved) < 0.02
+    (obs,) = tracker.process(depth_frame(person_scene(moved, hand_radius_m=0.04).render(VGA), VGA, 2 / 30, 2))
+    assert obs.status is TrackStatus.TRACKING and np.linalg.norm(obs.position - moved) < 0.02
 
 
 def test_a_hand_turning_back_next_to_another_surface_stays_tracked():

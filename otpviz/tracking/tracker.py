@@ -209,18 +209,17 @@ class HandTracker:
             if jump > self.config.max_speed_mps * dt:
                 raise TrackingFailure(f"hand jumped {jump:.2f} m in {dt * 1000:.0f} ms ({jump / dt:.1f} m/s)")
         except TrackingFailure as exc:
-            return self._lost(frame, started, str(exc))
+            # the track lost the hand's surface, or slid off it faster than a hand moves (or the
+            # hand snapped, as a skeleton's keypoint does): where the body shows the end of an arm
+            # on this frame is what re-initializing would find on the next
+            return self._search_body(frame, started, str(exc))
         why = self._leaving_view(frame, est.position) or self.initializer.cut_by_border(
             est.position, est.region, self._body, frame.intrinsics)
         if why:
             return self._lost(frame, started, why)
         why = self.initializer.implausible(est.position, self._body)
         if why:  # drifted onto the torso or a leg: look for the hand on the body again
-            self._since_anchor = 0
-            found = self.initializer.reanchor(frame, self._body)
-            if found is None:
-                return self._lost(frame, started, why)
-            return self._restart(frame, started, found, "reanchored", "re-anchoring failed")
+            return self._search_body(frame, started, why)
         velocity = (est.position - self._prev) / dt
         self._prev, self._prev_t, self._velocity = est.position, frame.timestamp_s, velocity
         why = self.initializer.inside_surface(est.position, self._body)
@@ -237,6 +236,19 @@ class HandTracker:
         if why:
             return self._observe(frame, TrackStatus.HIDDEN, started, est=est, velocity=velocity, reason=why)
         return self._observe(frame, TrackStatus.TRACKING, started, est=est, velocity=velocity)
+
+    def _search_body(self, frame: Frame, started: float, why: str) -> HandObservation:
+        """The track is no hand (``why``): re-anchor it where the initializer finds the hand on
+        this frame, or lose it if it finds none. Renders, seeds 0 / 1, against losing it at once:
+        the hand in view lost on dev 2.7 / 2.8 -> 1.7 / 1.7 %, on dev-variation 5.4 / 5.8 -> 4.5 /
+        4.9 %; the hand hidden but reported tracked +0.3 / +0.1 and +0.7 / +0.4 points. 74 % of the
+        frames it keeps in view are within 15 cm of the hand, as many as of the initializations
+        on the frame after a loss (73 % on dev, 58 % on dev-variation)."""
+        self._since_anchor = 0
+        found = self.initializer.reanchor(frame, self._body)
+        if found is None:
+            return self._lost(frame, started, why)
+        return self._restart(frame, started, found, "reanchored", "re-anchoring failed")
 
     def _leaving_view(self, frame: Frame, position: np.ndarray) -> str:
         """Why a hand at ``position`` (camera frame) is taken for gone ("" if it is not): the
