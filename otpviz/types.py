@@ -115,6 +115,7 @@ class HandObservation:
     approx: np.ndarray | None = None  # x_approx
     region: np.ndarray | None = None  # (K, 3) hand region points
     boundary: np.ndarray | None = None  # (M, 3) boundary points of the region
+    behind: np.ndarray | None = None  # (B, 3) region points next to a nearer surface: the hand may have gone behind it
     position_robot: np.ndarray | None = None
     velocity_robot: np.ndarray | None = None
     body_robot: np.ndarray | None = None  # the person's chest estimate, robot frame

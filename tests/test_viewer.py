@@ -417,6 +417,59 @@ def test_a_hidden_track_is_drawn_apart_in_the_rrd(tmp_path):
     assert said == [f"frame {min(hidden)}: hidden (the hand runs into the image's edge: part of it, or all, is out of view)"]
 
 
+def test_the_region_behind_a_nearer_surface_is_drawn_in_the_rrd(tmp_path):
+    """A forearm whose end a sphere 25 cm nearer the camera covers, tracked into an .rrd and read
+    back: world/hand/behind holds the region's points next to the cover (the tracker's own, in
+    the robot frame), and nothing on the frames where the same arm is in the open."""
+    import rerun as rr
+
+    from otpviz.geometry import CameraMount, Intrinsics, project
+    from otpviz.prediction.otp import PredictorConfig
+    from otpviz.session import Session, run
+    from otpviz.sources.analytic import Scene, depth_frame
+    from otpviz.tracking.init import PixelInitializer
+    from otpviz.tracking.tracker import HandTracker
+    from otpviz.viz.app import blueprint_for, session_info
+    from otpviz.viz.rerun_sink import RerunSink
+    from otpviz.viz.rrd_file import saved_rrd
+
+    intr, cfg, mount = Intrinsics.d435_depth(640, 480), PredictorConfig(), CameraMount()
+    end, shoulder = np.array([0.05, 0.10, 1.3]), np.array([0.2, -0.05, 1.6])
+    elbow = 0.5 * (shoulder + end) + [0.05, 0.1, 0.05]
+    up_the_arm = (elbow - end) / np.linalg.norm(elbow - end)
+
+    def arm(covered):
+        scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
+        scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035)
+        if covered:
+            scene.add_sphere(end + 0.04 * up_the_arm + [0.0, 0.0, -0.25], 0.06)
+        return scene.render(intr)
+
+    frames = [depth_frame(arm(covered=k >= 2), intr, k / 30, k) for k in range(4)]
+    u, v = (int(round(c)) for c in project(intr, end + 0.12 * up_the_arm))
+    session = Session(HandTracker(initializer=PixelInitializer(u, v), mount=mount), [cfg], None)
+    behind = {}
+
+    class Behind:
+        def on_frame(self, sf):
+            obs = sf.observation
+            behind[obs.frame_number] = None if obs.behind is None else mount.to_robot(obs.behind)
+
+        def close(self):
+            pass
+
+    out = tmp_path / "behind.rrd"
+    rec = rr.RecordingStream("otpviz", recording_id="behind")
+    with saved_rrd(rec, out, blueprint_for([cfg])):
+        run(frames, session, [RerunSink(rec, [cfg.name], mount, session_info("analytic", [cfg], None)), Behind()])
+    logged = dict(zip(*column(chunks_by_path(out)["/world/hand/behind"], "Points3D:positions")))
+    assert set(logged) == {0, 1, 2, 3}
+    assert not logged[0] and not logged[1] and len(behind[0]) == 0
+    for k in (2, 3):
+        assert len(logged[k]) == len(behind[k]) > 0
+        np.testing.assert_allclose(np.array(logged[k], float), behind[k], atol=1e-5)
+
+
 def test_a_hidden_track_and_an_abandoned_reach_show_as_such():
     """The tracker's lane says hidden, not tracked, for a HIDDEN observation; a predictor's lane
     goes back to "intent detected" when a reach is abandoned, and the event says why."""

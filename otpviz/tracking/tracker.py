@@ -311,7 +311,7 @@ class HandTracker:
         )
         if est is not None:
             obs.position, obs.seed, obs.approx = est.position, est.seed, est.approx
-            obs.region, obs.boundary, obs.velocity = est.region, est.boundary, velocity
+            obs.region, obs.boundary, obs.behind, obs.velocity = est.region, est.boundary, est.behind, velocity
             if self.mount is not None:
                 obs.position_robot = self.mount.to_robot(est.position)
                 if velocity is not None:

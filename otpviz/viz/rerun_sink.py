@@ -44,6 +44,7 @@ SPREAD = np.array([[255, 255, 255, 110]], dtype=np.uint8)  # the 90 % region: a 
 _NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to draw this frame
 #: a HIDDEN track's position: grey, as a position the tracker does not vouch for
 HIDDEN_HAND = _rgb(150, 150, 150)
+BEHIND = _rgb(255, 60, 200)  # the region's points next to a nearer surface
 #: the truth lane: the hand tracked green, something else tracked red or crimson, the hand in view
 #: missed orange (not the boxes' green and red: those say where the prediction is)
 VERDICT_COLORS = {ON_HAND: _rgb(60, 170, 110), OFF_HAND: _rgb(210, 40, 130), HIDDEN_TRACKED: _rgb(150, 30, 50),
@@ -306,6 +307,7 @@ class RerunSink:
         styles = {
             "world/hand/region": (REGION, 0.003, None),
             "world/hand/boundary": (BOUNDARY, 0.004, None),
+            "world/hand/behind": (BEHIND, 0.005, "region behind a nearer surface"),
             "world/hand/seed": (SEED, 0.012, "seed"),
             "world/hand/approx": (APPROX, 0.012, "x_approx"),
             "world/hand/position": (HAND, 0.02, "hand"),
@@ -365,7 +367,7 @@ class RerunSink:
         mount = self.mount
         to_robot = (lambda p: mount.to_robot(p)) if mount is not None else (lambda p: p)
         if obs.status is TrackStatus.LOST or obs.position is None:
-            for path in ("region", "boundary", "seed", "approx", "position", "hidden"):
+            for path in ("region", "boundary", "behind", "seed", "approx", "position", "hidden"):
                 self._columns.points(f"world/hand/{path}", _NONE)
         else:
             region = obs.region
@@ -375,6 +377,10 @@ class RerunSink:
             if self._heavy:
                 self._columns.points("world/hand/region", to_robot(region))
                 self._columns.points("world/hand/boundary", to_robot(obs.boundary))
+                # where the region runs on behind something nearer: the forearm whose hand went
+                # behind the torso or the other arm (a reason for "hidden")
+                behind = _NONE if obs.behind is None or not len(obs.behind) else to_robot(obs.behind)
+                self._columns.points("world/hand/behind", behind)
             self._columns.points("world/hand/seed", to_robot(obs.seed)[None])
             self._columns.points("world/hand/approx", to_robot(obs.approx)[None])
             # a hidden track's position is drawn apart: it is not the hand's, as far as the tracker can tell
