@@ -469,7 +469,7 @@ class RerunSink:
         if judged is not None or "truth" in self._states:
             if "truth" not in self._states:
                 self.rec.log("states/truth", rr.StateConfiguration(
-                    values=list(VERDICT_COLORS), colors=list(VERDICT_COLORS.values())), static=True)
+                    values=list(VERDICT_COLORS), colors=np.concatenate(list(VERDICT_COLORS.values()))), static=True)
             lanes["truth"] = judged or ""  # "": the sidecar cannot tell here (a gap in the lane)
         if obs.body is not None:
             lanes["body"] = obs.body.status.value
