@@ -15,6 +15,7 @@ from otpviz.tracking.hand import TrackerConfig, locate_hand, locate_hand_referen
 from otpviz.tracking.init import AsyncInitializer, DepthInitializer, InitError, Initializer, InitJob, PixelInitializer
 from otpviz.tracking.tracker import HandTracker
 from otpviz.types import Frame, TrackStatus
+from scenes import forearm
 
 VGA = Intrinsics.d435_depth(640, 480)
 SMALL = Intrinsics.d435_depth(424, 240)
@@ -106,14 +107,10 @@ def test_fast_and_reference_paths_agree(k):
     assert np.linalg.norm(ref.position - hand) < 0.01
 
 
-def forearm_scene(end):
-    """(shoulder, elbow, VGA depth units) of a torso with a capsule arm and no hand, ending at
-    ``end`` (camera frame, m)."""
-    shoulder = np.array([0.2, -0.05, 1.6])
-    elbow = 0.5 * (shoulder + end) + [0.05, 0.1, 0.05]
-    scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
-    scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035)
-    return shoulder, elbow, np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
+def forearm_scene(end, covered=False):
+    """(shoulder, elbow, cover, VGA depth units) of :func:`scenes.forearm`."""
+    shoulder, elbow, cover, scene = forearm(end, covered)
+    return shoulder, elbow, cover, np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
 
 
 @pytest.mark.parametrize("k", range(len(POSES)))
@@ -121,7 +118,7 @@ def test_tracking_walks_down_a_plain_forearm_to_its_end(k):
     """No hand sphere to find: a capsule forearm whose two parallel edges give the same boundary
     counts all along. From a seed 10 cm up the arm, the tracker must move to the arm's end."""
     end = POSES[k]
-    shoulder, elbow, depth = forearm_scene(end)
+    shoulder, elbow, _, depth = forearm_scene(end)
     up_the_arm = (elbow - end) / np.linalg.norm(elbow - end)
     position = end + 0.10 * up_the_arm
     for _ in range(5):
@@ -134,13 +131,9 @@ def test_a_region_running_on_behind_a_nearer_surface_says_where():
     torso): the region's points next to it are ``behind``, on the arm where the cover's
     silhouette crosses it; the same arm in the open has none."""
     end = np.array([0.05, 0.10, 1.3])
-    shoulder, elbow, open_arm = forearm_scene(end)
-    up_the_arm = (elbow - end) / np.linalg.norm(elbow - end)
-    cover = end + 0.04 * up_the_arm + [0.0, 0.0, -0.25]
-    scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
-    scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035).add_sphere(cover, 0.06)
-    covered = np.round(scene.render(VGA) / DEPTH_SCALE).astype(np.uint16)
-    seed = end + 0.12 * up_the_arm
+    shoulder, elbow, _, open_arm = forearm_scene(end)
+    _, _, cover, covered = forearm_scene(end, covered=True)
+    seed = end + 0.12 * (elbow - end) / np.linalg.norm(elbow - end)
     est = locate_hand(covered, DEPTH_SCALE, VGA, seed, TrackerConfig())
     assert len(est.behind) > 0
     # on the arm, where it meets the cover's silhouette: within the cover's radius of its axis
@@ -645,7 +638,7 @@ def test_the_shoulder_pulls_the_estimate_towards_the_end_of_the_arm(k):
     sphere cuts it: x_approx is never nearer the shoulder for knowing it, and where the forearm's
     edges tie (the second pose) the shoulder decides for the end."""
     end = POSES[k]
-    shoulder, elbow, depth = forearm_scene(end)
+    shoulder, elbow, _, depth = forearm_scene(end)
     cfg = TrackerConfig(extremity_weight=0.0)
     start = end + 0.10 * (elbow - end) / np.linalg.norm(elbow - end)
     blind = locate_hand(depth, DEPTH_SCALE, VGA, start, cfg)

@@ -426,27 +426,19 @@ def test_the_region_behind_a_nearer_surface_is_drawn_in_the_rrd(tmp_path):
     from otpviz.geometry import CameraMount, Intrinsics, project
     from otpviz.prediction.otp import PredictorConfig
     from otpviz.session import Session, run
-    from otpviz.sources.analytic import Scene, depth_frame
+    from otpviz.sources.analytic import depth_frame
     from otpviz.tracking.init import PixelInitializer
     from otpviz.tracking.tracker import HandTracker
     from otpviz.viz.app import blueprint_for, session_info
     from otpviz.viz.rerun_sink import RerunSink
     from otpviz.viz.rrd_file import saved_rrd
+    from scenes import forearm
 
     intr, cfg, mount = Intrinsics.d435_depth(640, 480), PredictorConfig(), CameraMount()
-    end, shoulder = np.array([0.05, 0.10, 1.3]), np.array([0.2, -0.05, 1.6])
-    elbow = 0.5 * (shoulder + end) + [0.05, 0.1, 0.05]
-    up_the_arm = (elbow - end) / np.linalg.norm(elbow - end)
-
-    def arm(covered):
-        scene = Scene().add_capsule([0, -0.25, 1.7], [0, 0.35, 1.7], 0.17)
-        scene.add_capsule(shoulder, elbow, 0.045).add_capsule(elbow, end, 0.035)
-        if covered:
-            scene.add_sphere(end + 0.04 * up_the_arm + [0.0, 0.0, -0.25], 0.06)
-        return scene.render(intr)
-
-    frames = [depth_frame(arm(covered=k >= 2), intr, k / 30, k) for k in range(4)]
-    u, v = (int(round(c)) for c in project(intr, end + 0.12 * up_the_arm))
+    end = np.array([0.05, 0.10, 1.3])
+    frames = [depth_frame(forearm(end, covered=k >= 2)[3].render(intr), intr, k / 30, k) for k in range(4)]
+    _, elbow, _, _ = forearm(end)
+    u, v = (int(round(c)) for c in project(intr, end + 0.12 * (elbow - end) / np.linalg.norm(elbow - end)))
     session = Session(HandTracker(initializer=PixelInitializer(u, v), mount=mount), [cfg], None)
     behind = {}
 
