@@ -281,6 +281,55 @@ def test_each_frame_is_judged_against_the_truth_as_eval_counts_it():
     assert verdict(False, None, truth, None) is None  # lost, and nobody knows whether it could be seen
 
 
+
+def test_eval_says_why_the_hand_in_view_was_not_tracked_and_how_each_hidden_but_tracked_run_began():
+    """The in-view frames not reported are counted by the tracker's reason, its figures left out
+    so that one cause counts once; the hidden-but-tracked frames by how their run began: an
+    initialization or a re-anchoring onto something else, or a track kept on as the hand hid
+    (from a frame on the hand or off it) or taken up after a ``hidden`` frame. Two recordings'
+    counts pool, and eval's text lists them."""
+    from otpviz.evaluation.recordings import EvalSink
+    from otpviz.evaluation.report import format_table
+    from otpviz.evaluation.runner import EvalResult
+    from otpviz.evaluation.truth import INITIALIZED_ON_IT, KEPT_ON, REANCHORED_ON_IT, TAKEN_UP
+    from otpviz.session import SessionFrame
+    from otpviz.types import HandObservation, TrackStatus
+
+    truth = np.array([0.0, 0.5, 1.0])
+    T, INIT, L, H = TrackStatus.TRACKING, TrackStatus.INITIALIZED, TrackStatus.LOST, TrackStatus.HIDDEN
+    off = np.array([0.3, 0.0, 0.0])  # where the track is while the hand is hidden
+
+    def sink_of(frames):
+        sink = EvalSink([], transfer_time=5.0)
+        for k, (status, visible, events, reason) in enumerate(frames):
+            obs = HandObservation(k / 30, k, status, position_robot=None if status is L else truth + off * (not visible),
+                                  events=events, reason=reason)
+            sink.on_frame(SessionFrame(k, None, obs, {}, truth=truth, hand_visible=visible))
+        return sink
+
+    one = sink_of([(T, True, (), ""), (L, True, ("track_lost",), "hand region has only 12 points"),
+                   (L, True, (), "hand region has only 7 points"), (INIT, False, ("reinitialized",), ""),  # on the other hand
+                   (T, False, (), ""), (L, False, (), "no arm"), (INIT, False, ("reanchored",), ""),
+                   (T, True, (), ""), (T, False, (), ""), (T, False, (), ""),  # kept on as the hand hid
+                   (H, True, (), "the hand runs into the image's edge: part of it, or all, is out of view"),
+                   (T, False, (), "")])  # taken up after the hidden frame
+    tr = one.tracking()
+    assert tr["visible_missed_reasons"] == {"hand region has only # points": 2,
+                                            "the hand runs into the image's edge: part of it, or all, is out of view": 1}
+    assert tr["hidden_tracked_starts"] == {INITIALIZED_ON_IT: 2, KEPT_ON: 2, REANCHORED_ON_IT: 1, TAKEN_UP: 1}
+    assert sum(tr["hidden_tracked_starts"].values()) == tr["hidden_tracked_frames"] == 6
+    assert sum(tr["visible_missed_reasons"].values()) == tr["lost_visible_frames"] + tr["visible_reported_hidden_frames"]
+
+    # a new recording starts fresh: its first hidden-but-tracked frame begins a run of its own
+    other = sink_of([(T, False, (), ""), (L, True, (), "hand jumped 0.41 m in 33 ms (12.4 m/s)")])
+    one.merge(other)
+    pooled = one.tracking()
+    assert pooled["hidden_tracked_starts"][TAKEN_UP] == 2
+    assert pooled["visible_missed_reasons"]["hand jumped # m in # ms (# m/s)"] == 1
+    text = format_table(EvalResult([], {}, {}, tracking=pooled | {"recordings": {}}))
+    assert "     2  hand region has only # points" in text and "2 initialized on what it tracks" in text
+
+
 @pytest.mark.slow
 def test_eval_of_two_folders_reports_each_apart_as_it_scores_alone(tmp_path, otpviz):
     """Walk-by and hesitant motions (dev, dev-variation) are reported apart as well as pooled:

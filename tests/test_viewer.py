@@ -352,8 +352,8 @@ def test_the_truth_lane_marks_the_frames_eval_counts_as_wrong(away_export, tmp_p
     from otpviz.evaluation.truth import HIDDEN, HIDDEN_TRACKED, MISSED, ON_HAND, VERDICTS
 
     rec, rrd = away_export
-    out = tmp_path / "e.json"
-    proc = otpviz("eval", rec, "-c", "learned", "--json", out)
+    out, md, dash = tmp_path / "e.json", tmp_path / "e.md", tmp_path / "e.rrd"
+    proc = otpviz("eval", rec, "-c", "learned", "--json", out, "--markdown", md, "--rrd", dash)
     assert proc.returncode == 0, proc.stderr
     tr = json.loads(out.read_text())["tracking"]
     chunks = chunks_by_path(rrd)
@@ -363,6 +363,14 @@ def test_the_truth_lane_marks_the_frames_eval_counts_as_wrong(away_export, tmp_p
     assert shown.count(HIDDEN_TRACKED) == tr["hidden_tracked_frames"] > 0
     assert shown.count(HIDDEN) + shown.count(HIDDEN_TRACKED) == tr["hidden_frames"]
     assert shown.count(MISSED) == tr["lost_visible_frames"] + tr["visible_reported_hidden_frames"] > 0
+    # eval says why for each of those frames, and how each hidden-but-tracked run began
+    assert sum(tr["visible_missed_reasons"].values()) == shown.count(MISSED)
+    assert sum(tr["hidden_tracked_starts"].values()) == shown.count(HIDDEN_TRACKED)
+    (doc,) = chunks_by_path(dash)["/tracking"]
+    table = str(doc.to_record_batch().to_pylist())
+    assert all(f"| {why} | {n} |" in table for why, n in (tr["visible_missed_reasons"] | tr["hidden_tracked_starts"]).items())
+    why, n = next(iter(tr["visible_missed_reasons"].items()))
+    assert f"\u201c{why}\u201d ({n} frames)" in md.read_text()
     config = next(c for c in chunks["/states/truth"] if c.is_static).to_record_batch()
     assert config.column("StateConfiguration:values").to_pylist()[0] == list(VERDICTS)
 

@@ -4,6 +4,7 @@ figures, plus the tracker's error against the ground truth where the sidecar has
 from __future__ import annotations
 
 import functools
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,7 +14,7 @@ import numpy as np
 from otpviz.evaluation.datasets import Motion
 from otpviz.evaluation.metrics import MotionScore, Trace, score_motion
 from otpviz.evaluation.runner import EvalResult, Skipped, collect, score_one
-from otpviz.evaluation.truth import HIDDEN_TRACKED, OFF_HAND_M, hand_error_m, verdict
+from otpviz.evaluation.truth import HIDDEN_TRACKED, MISSED, OFF_HAND_M, hand_error_m, hidden_run_start, reason_kind, verdict
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import SessionFrame, build_session, run
 from otpviz.sidecars import DataError, check_transfer_time
@@ -72,6 +73,12 @@ class EvalSink:
     reported_hidden: int = 0  # frames the tracker reported HIDDEN (its position not vouched for)
     visible_reported_hidden: int = 0  # of those, frames the sidecar says the hand can be seen in
     reach_wrong: int = 0  # tracked frames in the last second more than REACH_WRONG_M from the true hand
+    #: the hand in view but not reported (lost or HIDDEN): frames by the tracker's reason (reason_kind)
+    missed_reasons: Counter = field(default_factory=Counter)
+    #: the hand hidden but reported tracked: frames by how their run began (truth.HIDDEN_RUN_STARTS)
+    hidden_tracked_starts: Counter = field(default_factory=Counter)
+    _verdict: str | None = field(default=None, init=False, repr=False)  # the latest frame's (truth.verdict)
+    _run_start: str = field(default="", init=False, repr=False)  # how the current hidden-but-tracked run began
 
     def on_frame(self, sf: SessionFrame) -> None:
         self.frames += 1
@@ -87,7 +94,15 @@ class EvalSink:
         self.lost_reach += in_reach and lost
         hidden = sf.hand_visible is False
         self.hidden += hidden
-        self.hidden_tracked += verdict(obs.seen, obs.position_robot, sf.truth, sf.hand_visible) == HIDDEN_TRACKED
+        judged = verdict(obs.seen, obs.position_robot, sf.truth, sf.hand_visible)
+        self.hidden_tracked += judged == HIDDEN_TRACKED
+        if judged == MISSED:
+            self.missed_reasons[reason_kind(obs.reason)] += 1
+        if judged == HIDDEN_TRACKED:
+            if self._verdict != HIDDEN_TRACKED:
+                self._run_start = hidden_run_start(obs.events, obs.status is TrackStatus.INITIALIZED, self._verdict)
+            self.hidden_tracked_starts[self._run_start] += 1
+        self._verdict = judged
         self.reported_hidden += reported_hidden
         self.visible_reported_hidden += bool(sf.hand_visible) and reported_hidden
         if obs.seen:
@@ -146,6 +161,8 @@ class EvalSink:
             setattr(self, k, getattr(self, k) + getattr(other, k))
         for k in ("errors_m", "reach_errors_m", "body_errors_m", "delays_ms"):
             getattr(self, k).extend(getattr(other, k))
+        self.missed_reasons.update(other.missed_reasons)
+        self.hidden_tracked_starts.update(other.hidden_tracked_starts)
 
     def tracking(self) -> dict:
         def median(v):
@@ -169,6 +186,8 @@ class EvalSink:
             "reach_wrong_frames": self.reach_wrong,
             "reported_hidden_frames": self.reported_hidden,
             "visible_reported_hidden_frames": self.visible_reported_hidden,
+            "visible_missed_reasons": dict(self.missed_reasons.most_common()),
+            "hidden_tracked_starts": dict(self.hidden_tracked_starts.most_common()),
             "reach_error_median_m": median(self.reach_errors_m),
             "reach_error_p95_m": p95(self.reach_errors_m),
             "body_error_median_m": median(self.body_errors_m),

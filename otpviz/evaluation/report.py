@@ -92,9 +92,12 @@ def _details(result: EvalResult, summary: dict) -> list[str]:
         if tr.get("visible_frames"):
             lines.append(f"  hand in view: {tr['visible_frames']} frames, {tr['lost_visible_frames']} lost, "
                          f"{tr.get('visible_reported_hidden_frames', 0)} reported hidden")
+            lines += _reason_lines(tr.get("visible_missed_reasons", {}))
         if tr.get("hidden_frames"):
             lines.append(f"  hand hidden: {tr['hidden_frames']} frames, {tr['hidden_tracked_frames']} reported tracked "
                          "(the tracker followed something else, or part of the hand it could see)")
+            if starts := tr.get("hidden_tracked_starts"):
+                lines.append("    those frames by how their run began: " + ", ".join(f"{n} {how}" for how, n in starts.items()))
         if tr.get("reach_error_median_m") is not None:
             lines.append(
                 f"  last 1.0 s before the transfer: {tr['reach_frames']} frames, {tr['reach_lost_frames']} lost, "
@@ -113,6 +116,22 @@ def _details(result: EvalResult, summary: dict) -> list[str]:
                     f"  {n:{width}}  error median {100 * r['error_median_m']:5.1f} cm, p95 "
                     f"{100 * r['error_p95_m']:5.1f} cm, {r['lost_frames']}/{r['frames']} frames lost"
                 )
+    return lines
+
+
+#: the reasons eval's text lists for the hand in view not tracked; the rest are summed up
+TOP_REASONS = 5
+
+
+def _reason_lines(reasons: dict[str, int]) -> list[str]:
+    """The commonest reasons the tracker gave for the frames the hand was in view but not reported."""
+    if not reasons:
+        return []
+    top = list(reasons.items())[:TOP_REASONS]
+    lines = ["    why, by the tracker's reason (frames lost or reported hidden):"]
+    lines += [f"    {n:6}  {why}" for why, n in top]
+    if rest := list(reasons.values())[TOP_REASONS:]:
+        lines.append(f"    {sum(rest):6}  ({len(rest)} other reasons)")
     return lines
 
 
@@ -206,9 +225,15 @@ def format_markdown(result: EvalResult, command: str) -> str:
             lines[-1] += (f" Hand in view: {tr['visible_frames']} frames, {tr['lost_visible_frames']} lost "
                           f"({_share(tr['lost_visible_frames'], tr['visible_frames'])}), "
                           f"{tr.get('visible_reported_hidden_frames', 0)} reported hidden.")
+            if reasons := list(tr.get("visible_missed_reasons", {}).items())[:3]:
+                lines[-1] += (" The tracker's commonest reasons with the hand in view: "
+                              + "; ".join(f"\u201c{why}\u201d ({n} frames)" for why, n in reasons) + ".")
         if tr.get("hidden_frames"):
             lines[-1] += (f" Hand hidden: {tr['hidden_frames']} frames, {tr['hidden_tracked_frames']} reported tracked "
                           f"({_share(tr['hidden_tracked_frames'], tr['hidden_frames'])}).")
+            if starts := tr.get("hidden_tracked_starts"):
+                lines[-1] += " Those frames by how their run began: " + ", ".join(f"{how} ({n})" for how, n in starts.items())
+                lines[-1] += "."
         if tr.get("reach_error_median_m") is not None:
             lines[-1] += (f" Last second before the transfer: error median {100 * tr['reach_error_median_m']:.1f} cm, "
                           f"p95 {100 * tr['reach_error_p95_m']:.1f} cm, {tr['reach_wrong_frames']} of "

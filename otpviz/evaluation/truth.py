@@ -5,6 +5,8 @@ user who scrubs to a frame eval counted as wrong sees it marked there."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 #: a tracked hand this far from the true one is on something else (m)
@@ -38,3 +40,27 @@ def verdict(seen: bool, position_robot: np.ndarray | None, truth: np.ndarray | N
     if error is None:
         return None
     return OFF_HAND if error > OFF_HAND_M else ON_HAND
+
+
+#: how a run of frames with the hand hidden but reported tracked began (see :func:`hidden_run_start`)
+INITIALIZED_ON_IT = "initialized on what it tracks"  # a first initialization, or one after a loss
+REANCHORED_ON_IT = "re-anchored on what it tracks"
+KEPT_ON = "kept on as the hand went out of sight"
+TAKEN_UP = "taken up after a `hidden` or unjudged frame"
+HIDDEN_RUN_STARTS = (INITIALIZED_ON_IT, REANCHORED_ON_IT, KEPT_ON, TAKEN_UP)
+
+
+def hidden_run_start(events: tuple[str, ...], initialized: bool, previous: str | None) -> str:
+    """How a run of hidden-but-tracked frames began, from its first frame (``initialized``: the
+    tracker reports INITIALIZED there, with ``events``) and the verdict of the frame before
+    (``previous``, None at the first frame or where it could not be judged): whether the tracker
+    found the wrong thing or followed the hand until it hid."""
+    if initialized:
+        return REANCHORED_ON_IT if "reanchored" in events else INITIALIZED_ON_IT
+    return KEPT_ON if previous in (ON_HAND, OFF_HAND) else TAKEN_UP
+
+
+def reason_kind(reason: str) -> str:
+    """A tracker's reason for a frame without its measured figures, so that frames lost for the
+    same reason count together ("hand region has only 12 points" -> "... only # points")."""
+    return re.sub(r"\d+(?:\.\d+)?", "#", reason.strip()) or "(no reason given)"

@@ -147,8 +147,10 @@ def _yes(flag: bool) -> str:
 
 
 def tracking_markdown(tracking: dict) -> str:
-    """The end-to-end run's tracking figures, overall and per recording, as a markdown table."""
-    keys = [k for k, v in tracking.items() if k != "recordings" and v is not None]
+    """The end-to-end run's tracking figures, overall and per recording, as a markdown table;
+    then, over all recordings, why the hand in view was not tracked and how the runs of hidden
+    but tracked frames began."""
+    keys = [k for k, v in tracking.items() if k != "recordings" and v is not None and not isinstance(v, dict)]
 
     def cell(k, v):
         return "-" if v is None else (f"{100 * v:.1f} cm" if k.endswith("_m") else f"{v:.2f}" if isinstance(v, float) else str(v))
@@ -157,6 +159,10 @@ def tracking_markdown(tracking: dict) -> str:
              "| **all** | " + " | ".join(cell(k, tracking[k]) for k in keys) + " |"]
     for name, fig in tracking.get("recordings", {}).items():
         lines.append(f"| {name} | " + " | ".join(cell(k, fig.get(k)) for k in keys) + " |")
+    for key, heading in (("visible_missed_reasons", "hand in view, not tracked: the tracker's reason"),
+                         ("hidden_tracked_starts", "hand hidden, tracked: how the run began")):
+        if counts := tracking.get(key):
+            lines += ["", f"| {heading} | frames |", "|---|---|", *(f"| {why} | {n} |" for why, n in counts.items())]
     return "\n".join(lines)
 
 
