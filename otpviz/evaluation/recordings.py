@@ -75,7 +75,7 @@ class EvalSink:
     reach_wrong: int = 0  # tracked frames in the last second more than REACH_WRONG_M from the true hand
     #: the hand in view but not reported (lost or HIDDEN): frames by the tracker's reason (reason_kind)
     missed_reasons: Counter = field(default_factory=Counter)
-    #: the hand hidden but reported tracked: frames by how their run began (truth.HIDDEN_RUN_STARTS)
+    #: the hand hidden but reported tracked: frames by how their run began (truth.hidden_run_start)
     hidden_tracked_starts: Counter = field(default_factory=Counter)
     _verdict: str | None = field(default=None, init=False, repr=False)  # the latest frame's (truth.verdict)
     _run_start: str = field(default="", init=False, repr=False)  # how the current hidden-but-tracked run began

@@ -47,7 +47,6 @@ INITIALIZED_ON_IT = "initialized on what it tracks"  # a first initialization, o
 REANCHORED_ON_IT = "re-anchored on what it tracks"
 KEPT_ON = "kept on as the hand went out of sight"
 TAKEN_UP = "taken up after a `hidden` or unjudged frame"
-HIDDEN_RUN_STARTS = (INITIALIZED_ON_IT, REANCHORED_ON_IT, KEPT_ON, TAKEN_UP)
 
 
 def hidden_run_start(events: tuple[str, ...], initialized: bool, previous: str | None) -> str:
