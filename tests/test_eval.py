@@ -267,12 +267,14 @@ def test_each_frame_is_judged_against_the_truth_as_eval_counts_it():
     reported tracked or not; the hand in view and not reported (lost or hidden); reported with
     the hand more or less than 15 cm off; nothing said where the sidecar knows neither the hand
     nor whether it can be seen."""
-    from otpviz.evaluation.truth import HIDDEN, HIDDEN_TRACKED, MISSED, OFF_HAND, ON_HAND, verdict
+    from otpviz.evaluation.truth import HIDDEN, HIDDEN_NEAR, HIDDEN_TRACKED, MISSED, OFF_HAND, ON_HAND, verdict
 
     truth = np.array([0.2, 0.6, 1.1])
     off = truth + [0.0, 0.149, 0.0]
-    assert verdict(True, truth + [0.2, 0.0, 0.0], truth, False) == HIDDEN_TRACKED  # however far: TRACKED is not the hand
-    assert verdict(True, truth, truth, False) == HIDDEN_TRACKED
+    # the hand hidden and reported tracked: near it (the part still in view) or on something else
+    assert verdict(True, truth + [0.151, 0.0, 0.0], truth, False) == HIDDEN_TRACKED
+    assert verdict(True, off, truth, False) == HIDDEN_NEAR and verdict(True, truth, truth, False) == HIDDEN_NEAR
+    assert verdict(True, truth, None, False) == HIDDEN_TRACKED  # hidden, and nobody says where: not vouched for
     assert verdict(False, None, truth, False) == HIDDEN
     assert verdict(False, None, truth, True) == MISSED and verdict(False, truth, truth, True) == MISSED  # lost or reported hidden
     assert verdict(True, off, truth, True) == ON_HAND and verdict(True, off, truth, None) == ON_HAND
@@ -297,12 +299,12 @@ def test_eval_says_why_the_hand_in_view_was_not_tracked_and_how_each_hidden_but_
 
     truth = np.array([0.0, 0.5, 1.0])
     T, INIT, L, H = TrackStatus.TRACKING, TrackStatus.INITIALIZED, TrackStatus.LOST, TrackStatus.HIDDEN
-    off = np.array([0.3, 0.0, 0.0])  # where the track is while the hand is hidden
+    x = np.array([1.0, 0.0, 0.0])
 
-    def sink_of(frames):
+    def sink_of(frames, off_m=0.3):  # the track is off_m from the hand while it is hidden
         sink = EvalSink([], transfer_time=5.0)
         for k, (status, visible, events, reason) in enumerate(frames):
-            obs = HandObservation(k / 30, k, status, position_robot=None if status is L else truth + off * (not visible),
+            obs = HandObservation(k / 30, k, status, position_robot=None if status is L else truth + off_m * x * (not visible),
                                   events=events, reason=reason)
             sink.on_frame(SessionFrame(k, None, obs, {}, truth=truth, hand_visible=visible))
         return sink
@@ -318,16 +320,19 @@ def test_eval_says_why_the_hand_in_view_was_not_tracked_and_how_each_hidden_but_
                                             "the hand runs into the image's edge: part of it, or all, is out of view": 1}
     assert tr["hidden_tracked_starts"] == {INITIALIZED_ON_IT: 2, KEPT_ON: 2, REANCHORED_ON_IT: 1, TAKEN_UP: 1}
     assert sum(tr["hidden_tracked_starts"].values()) == tr["hidden_tracked_frames"] == 6
+    assert tr["hidden_tracked_near_frames"] == 0  # all 0.3 m off
     assert sum(tr["visible_missed_reasons"].values()) == tr["lost_visible_frames"] + tr["visible_reported_hidden_frames"]
 
     # a new recording starts fresh: its first hidden-but-tracked frame begins a run of its own
-    other = sink_of([(T, False, (), ""), (L, True, (), "hand jumped 0.41 m in 33 ms (12.4 m/s)")])
+    other = sink_of([(T, False, (), ""), (L, True, (), "hand jumped 0.41 m in 33 ms (12.4 m/s)")], off_m=0.1)
     one.merge(other)
     pooled = one.tracking()
     assert pooled["hidden_tracked_starts"][TAKEN_UP] == 2
     assert pooled["visible_missed_reasons"]["hand jumped # m in # ms (# m/s)"] == 1
+    assert pooled["hidden_tracked_near_frames"] == 1 and pooled["hidden_tracked_frames"] == 7  # the other's is on the hand
     text = format_table(EvalResult([], {}, {}, tracking=pooled | {"recordings": {}}))
     assert "     2  hand region has only # points" in text and "2 initialized on what it tracks" in text
+    assert "7 reported tracked: 1 within 15 cm of the hand" in text
 
 
 @pytest.mark.slow

@@ -287,8 +287,9 @@ def test_end_to_end_eval_on_a_recording_reports_tracking(tmp_path):
     tr = data["tracking"]
     assert set(tr) == {"frames", "lost_frames", "error_median_m", "error_p95_m", "delay_ms_median", "recordings",
                        "visible_frames", "lost_visible_frames", "reach_frames", "reach_lost_frames",
-                       "hidden_frames", "hidden_tracked_frames", "reach_wrong_frames", "reported_hidden_frames",
-                       "visible_reported_hidden_frames", "reach_error_median_m", "reach_error_p95_m", "body_error_median_m", "body_error_p95_m"}
+                       "hidden_frames", "hidden_tracked_frames", "hidden_tracked_near_frames", "reach_wrong_frames",
+                       "reported_hidden_frames", "visible_reported_hidden_frames", "visible_missed_reasons", "hidden_tracked_starts",
+                       "reach_error_median_m", "reach_error_p95_m", "body_error_median_m", "body_error_p95_m"}
     assert tr["frames"] == n_frames() and tr["error_median_m"] < 0.02
     assert tr["recordings"][BUNDLED.stem]["error_median_m"] == tr["error_median_m"]
     assert data["configs"]["paper"]["end_10cm"] == 1.0
@@ -345,11 +346,12 @@ def test_a_person_who_walks_away_and_back_has_the_prediction_withdrawn_in_the_rr
 def test_the_truth_lane_marks_the_frames_eval_counts_as_wrong(away_export, tmp_path):
     """A render's sidecar knows where the hand is and whether it can be seen: the .rrd's truth lane
     judges every frame against it, and the frames it marks are the ones eval counts. On
-    motion_variation_4 the tracker follows something else for a few frames while the hand is hidden
-    (eval's hidden_tracked_frames), and the lane says "hand hidden, tracked" on exactly that many;
-    it is "hand hidden" or "hand hidden, tracked" on exactly eval's hidden frames, and "hand in view,
-    not tracked" on its in-view frames lost or reported hidden."""
-    from otpviz.evaluation.truth import HIDDEN, HIDDEN_TRACKED, MISSED, ON_HAND, VERDICTS
+    motion_variation_4 the tracker reports the hand for a few frames while it is hidden (eval's
+    hidden_tracked_frames), near it on one (the part still in view) and on something else on the
+    others, and the lane says "hand hidden, tracked near it" or "... elsewhere" on exactly as many;
+    it is one of those or "hand hidden" on exactly eval's hidden frames, and "hand in view, not
+    tracked" on its in-view frames lost or reported hidden."""
+    from otpviz.evaluation.truth import HIDDEN, HIDDEN_NEAR, HIDDEN_TRACKED, MISSED, ON_HAND, VERDICTS
 
     rec, rrd = away_export
     out, md, dash = tmp_path / "e.json", tmp_path / "e.md", tmp_path / "e.rrd"
@@ -360,12 +362,13 @@ def test_the_truth_lane_marks_the_frames_eval_counts_as_wrong(away_export, tmp_p
     f, states = column(chunks["/states/truth"], "StateChange:state")
     shown = latest_at([int(k) for k in f], [s[0] for s in states], tr["frames"])
     assert set(shown) <= set(VERDICTS) and ON_HAND in shown
-    assert shown.count(HIDDEN_TRACKED) == tr["hidden_tracked_frames"] > 0
-    assert shown.count(HIDDEN) + shown.count(HIDDEN_TRACKED) == tr["hidden_frames"]
+    assert shown.count(HIDDEN_TRACKED) + shown.count(HIDDEN_NEAR) == tr["hidden_tracked_frames"]
+    assert shown.count(HIDDEN_NEAR) == tr["hidden_tracked_near_frames"] > 0 and shown.count(HIDDEN_TRACKED) > 0
+    assert shown.count(HIDDEN) + shown.count(HIDDEN_TRACKED) + shown.count(HIDDEN_NEAR) == tr["hidden_frames"]
     assert shown.count(MISSED) == tr["lost_visible_frames"] + tr["visible_reported_hidden_frames"] > 0
     # eval says why for each of those frames, and how each hidden-but-tracked run began
     assert sum(tr["visible_missed_reasons"].values()) == shown.count(MISSED)
-    assert sum(tr["hidden_tracked_starts"].values()) == shown.count(HIDDEN_TRACKED)
+    assert sum(tr["hidden_tracked_starts"].values()) == tr["hidden_tracked_frames"]
     (doc,) = chunks_by_path(dash)["/tracking"]
     table = str(doc.to_record_batch().to_pylist())
     assert all(f"| {why} | {n} |" in table for why, n in (tr["visible_missed_reasons"] | tr["hidden_tracked_starts"]).items())

@@ -14,7 +14,8 @@ import numpy as np
 from otpviz.evaluation.datasets import Motion
 from otpviz.evaluation.metrics import MotionScore, Trace, score_motion
 from otpviz.evaluation.runner import EvalResult, Skipped, collect, score_one
-from otpviz.evaluation.truth import HIDDEN_TRACKED, MISSED, OFF_HAND_M, hand_error_m, hidden_run_start, reason_kind, verdict
+from otpviz.evaluation.truth import (HIDDEN_NEAR, HIDDEN_SEEN, MISSED, OFF_HAND_M, hand_error_m, hidden_run_start,
+                                     reason_kind, verdict)
 from otpviz.prediction.otp import PredictorConfig
 from otpviz.session import SessionFrame, build_session, run
 from otpviz.sidecars import DataError, check_transfer_time
@@ -70,6 +71,7 @@ class EvalSink:
     lost_reach: int = 0
     hidden: int = 0  # frames the sidecar says the hand cannot be seen in
     hidden_tracked: int = 0  # of those, reported tracked: the tracker followed something else
+    hidden_tracked_near: int = 0  # ... within OFF_HAND_M of the hand (part of it in view, mostly)
     reported_hidden: int = 0  # frames the tracker reported HIDDEN (its position not vouched for)
     visible_reported_hidden: int = 0  # of those, frames the sidecar says the hand can be seen in
     reach_wrong: int = 0  # tracked frames in the last second more than REACH_WRONG_M from the true hand
@@ -95,11 +97,12 @@ class EvalSink:
         hidden = sf.hand_visible is False
         self.hidden += hidden
         judged = verdict(obs.seen, obs.position_robot, sf.truth, sf.hand_visible)
-        self.hidden_tracked += judged == HIDDEN_TRACKED
+        self.hidden_tracked += judged in HIDDEN_SEEN
+        self.hidden_tracked_near += judged == HIDDEN_NEAR
         if judged == MISSED:
             self.missed_reasons[reason_kind(obs.reason)] += 1
-        if judged == HIDDEN_TRACKED:
-            if self._verdict != HIDDEN_TRACKED:
+        if judged in HIDDEN_SEEN:
+            if self._verdict not in HIDDEN_SEEN:
                 self._run_start = hidden_run_start(obs.events, obs.status is TrackStatus.INITIALIZED, self._verdict)
             self.hidden_tracked_starts[self._run_start] += 1
         self._verdict = judged
@@ -156,8 +159,8 @@ class EvalSink:
 
     def merge(self, other: EvalSink) -> None:
         """Pool another recording's tracking figures into these."""
-        for k in ("frames", "lost", "visible", "lost_visible", "reach", "lost_reach", "hidden", "hidden_tracked", "reach_wrong",
-                  "reported_hidden", "visible_reported_hidden"):
+        for k in ("frames", "lost", "visible", "lost_visible", "reach", "lost_reach", "hidden", "hidden_tracked",
+                  "hidden_tracked_near", "reach_wrong", "reported_hidden", "visible_reported_hidden"):
             setattr(self, k, getattr(self, k) + getattr(other, k))
         for k in ("errors_m", "reach_errors_m", "body_errors_m", "delays_ms"):
             getattr(self, k).extend(getattr(other, k))
@@ -183,6 +186,7 @@ class EvalSink:
             "reach_lost_frames": self.lost_reach,
             "hidden_frames": self.hidden,
             "hidden_tracked_frames": self.hidden_tracked,
+            "hidden_tracked_near_frames": self.hidden_tracked_near,
             "reach_wrong_frames": self.reach_wrong,
             "reported_hidden_frames": self.reported_hidden,
             "visible_reported_hidden_frames": self.visible_reported_hidden,

@@ -94,8 +94,9 @@ def _details(result: EvalResult, summary: dict) -> list[str]:
                          f"{tr.get('visible_reported_hidden_frames', 0)} reported hidden")
             lines += _reason_lines(tr.get("visible_missed_reasons", {}))
         if tr.get("hidden_frames"):
-            lines.append(f"  hand hidden: {tr['hidden_frames']} frames, {tr['hidden_tracked_frames']} reported tracked "
-                         "(the tracker followed something else, or part of the hand it could see)")
+            lines.append(f"  hand hidden: {tr['hidden_frames']} frames, {tr['hidden_tracked_frames']} reported tracked: "
+                         f"{tr.get('hidden_tracked_near_frames', 0)} within 15 cm of the hand (part of it in view, mostly), "
+                         "the others on something else")
             if starts := tr.get("hidden_tracked_starts"):
                 lines.append("    those frames by how their run began: " + ", ".join(f"{n} {how}" for how, n in starts.items()))
         if tr.get("reach_error_median_m") is not None:
@@ -230,7 +231,8 @@ def format_markdown(result: EvalResult, command: str) -> str:
                               + "; ".join(f"\u201c{why}\u201d ({n} frames)" for why, n in reasons) + ".")
         if tr.get("hidden_frames"):
             lines[-1] += (f" Hand hidden: {tr['hidden_frames']} frames, {tr['hidden_tracked_frames']} reported tracked "
-                          f"({_share(tr['hidden_tracked_frames'], tr['hidden_frames'])}).")
+                          f"({_share(tr['hidden_tracked_frames'], tr['hidden_frames'])}; "
+                          f"{tr.get('hidden_tracked_near_frames', 0)} of them within 15 cm of the hand).")
             if starts := tr.get("hidden_tracked_starts"):
                 lines[-1] += " Those frames by how their run began: " + ", ".join(f"{how} ({n})" for how, n in starts.items())
                 lines[-1] += "."

@@ -14,10 +14,14 @@ OFF_HAND_M = 0.15
 
 ON_HAND = "on the hand"
 OFF_HAND = "off the hand (> 15 cm)"
-HIDDEN_TRACKED = "hand hidden, tracked"  # the tracker follows something else: TRACKED is not the hand
+#: reported tracked while the sidecar says the hand cannot be seen (its centre's pixel shows
+#: something else), within OFF_HAND_M of it: most often the part of the hand still in view
+HIDDEN_NEAR = "hand hidden, tracked near it"
+HIDDEN_TRACKED = "hand hidden, tracked elsewhere"  # the tracker follows something else: TRACKED is not the hand
+HIDDEN_SEEN = (HIDDEN_NEAR, HIDDEN_TRACKED)  # eval's hidden_tracked_frames: the hand hidden, reported tracked
 MISSED = "hand in view, not tracked"  # lost or reported hidden while the hand could be seen
 HIDDEN = "hand hidden"  # ... and not reported tracked: right
-VERDICTS = (ON_HAND, OFF_HAND, HIDDEN_TRACKED, MISSED, HIDDEN)
+VERDICTS = (ON_HAND, OFF_HAND, HIDDEN_NEAR, HIDDEN_TRACKED, MISSED, HIDDEN)
 
 
 def hand_error_m(position_robot: np.ndarray | None, truth: np.ndarray | None) -> float | None:
@@ -32,17 +36,19 @@ def verdict(seen: bool, position_robot: np.ndarray | None, truth: np.ndarray | N
     """What a frame's tracker output is against the truth: one of VERDICTS, or None where the
     sidecar cannot tell (no visibility and no true hand). ``seen``: the tracker reports the hand
     (tracked or initialized); ``visible``: the sidecar says the hand can be seen (None: unknown)."""
+    error = hand_error_m(position_robot, truth) if seen else None
     if visible is False:
-        return HIDDEN_TRACKED if seen else HIDDEN
+        if not seen:
+            return HIDDEN
+        return HIDDEN_NEAR if error is not None and error <= OFF_HAND_M else HIDDEN_TRACKED
     if not seen:
         return MISSED if visible else None
-    error = hand_error_m(position_robot, truth)
     if error is None:
         return None
     return OFF_HAND if error > OFF_HAND_M else ON_HAND
 
 
-#: how a run of frames with the hand hidden but reported tracked began (see :func:`hidden_run_start`)
+#: how a run of frames with the hand hidden but reported tracked (HIDDEN_SEEN) began (see :func:`hidden_run_start`)
 INITIALIZED_ON_IT = "initialized on what it tracks"  # a first initialization, or one after a loss
 REANCHORED_ON_IT = "re-anchored on what it tracks"
 KEPT_ON = "kept on as the hand went out of sight"

@@ -22,7 +22,7 @@ import numpy as np
 import rerun as rr
 
 from otpviz.evaluation.metrics import COARSE_BOX_M, FINE_BOXES_M
-from otpviz.evaluation.truth import HIDDEN, HIDDEN_TRACKED, MISSED, OFF_HAND, ON_HAND, verdict
+from otpviz.evaluation.truth import HIDDEN, HIDDEN_NEAR, HIDDEN_TRACKED, MISSED, OFF_HAND, ON_HAND, verdict
 from otpviz.session import SessionFrame
 from otpviz.sources.report import DEPTH_ENTITY, DEPTH_TIME_FIELD, REPORT_ENTITY, report_document
 from otpviz.geometry import CameraMount
@@ -45,10 +45,11 @@ _NONE = np.zeros((0, 3), dtype=np.float32)  # an empty point set: nothing to dra
 #: a HIDDEN track's position: grey, as a position the tracker does not vouch for
 HIDDEN_HAND = _rgb(150, 150, 150)
 BEHIND = _rgb(255, 60, 200)  # the region's points next to a nearer surface
-#: the truth lane: the hand tracked green, something else tracked red or crimson, the hand in view
-#: missed orange (not the boxes' green and red: those say where the prediction is)
-VERDICT_COLORS = {ON_HAND: _rgb(60, 170, 110), OFF_HAND: _rgb(210, 40, 130), HIDDEN_TRACKED: _rgb(150, 30, 50),
-                  MISSED: _rgb(255, 150, 0), HIDDEN: GREY}
+#: the truth lane: the hand tracked green (olive while it is hidden), something else tracked red or
+#: crimson, the hand in view missed orange (not the boxes' green and red: those say where the
+#: prediction is)
+VERDICT_COLORS = {ON_HAND: _rgb(60, 170, 110), OFF_HAND: _rgb(210, 40, 130), HIDDEN_NEAR: _rgb(140, 150, 60),
+                  HIDDEN_TRACKED: _rgb(150, 30, 50), MISSED: _rgb(255, 150, 0), HIDDEN: GREY}
 REGION_MAX_POINTS = 1500
 BODY_MAX_POINTS = 300
 TRAIL_FRAMES = 45
