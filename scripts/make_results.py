@@ -158,11 +158,14 @@ def main() -> None:
                 p95 = [t["reach_error_p95_m"] for t in tr]
                 lost = [t["lost_visible_frames"] / t["visible_frames"] for t in tr]
                 hidden = [t["hidden_tracked_frames"] / max(t["hidden_frames"], 1) for t in tr]
+                elsewhere = [(t["hidden_tracked_frames"] - t["hidden_tracked_near_frames"]) / max(t["hidden_frames"], 1)
+                             for t in tr]
                 wrong = [t["reach_wrong_frames"] / max(t["reach_frames"], 1) for t in tr]
                 keys.append(f"| hand tracker on {folder.name} renders ({seeds}): last second's error p95 "
                             f"{spread(p95, 1)} cm, {spread(wrong, 1)} % of its frames tracked more than 15 cm off; "
                             f"hand in view lost in {spread(lost, 1)} % of frames, "
-                            f"hidden hand reported tracked in {spread(hidden)} % | | | | | the same |")
+                            f"hidden hand reported tracked in {spread(hidden)} % ({spread(elsewhere)} % on something else) "
+                            "| | | | | the same |")
         if not args.no_bench:
             write_bench(dev, tmp)
     RESULTS.write_text("\n".join(page).rstrip() + "\n")
