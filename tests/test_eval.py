@@ -264,7 +264,7 @@ def test_the_tracking_figures_count_a_hidden_hand_reported_tracked_and_a_reach_t
 
 def test_each_frame_is_judged_against_the_truth_as_eval_counts_it():
     """The viewer's truth lane and eval share one judgement of a frame: the hand hidden and
-    reported tracked or not; the hand in view and not reported (lost or hidden); reported with
+    reported tracked (within 15 cm of it or elsewhere) or not; the hand in view and not reported (lost or hidden); reported with
     the hand more or less than 15 cm off; nothing said where the sidecar knows neither the hand
     nor whether it can be seen."""
     from otpviz.evaluation.truth import HIDDEN, HIDDEN_NEAR, HIDDEN_TRACKED, MISSED, OFF_HAND, ON_HAND, verdict
@@ -281,7 +281,6 @@ def test_each_frame_is_judged_against_the_truth_as_eval_counts_it():
     assert verdict(True, truth + [0.0, 0.0, -0.151], truth, True) == OFF_HAND
     assert verdict(False, None, None, None) is None and verdict(True, truth, None, None) is None
     assert verdict(False, None, truth, None) is None  # lost, and nobody knows whether it could be seen
-
 
 
 def test_eval_says_why_the_hand_in_view_was_not_tracked_and_how_each_hidden_but_tracked_run_began():
